@@ -1,0 +1,67 @@
+//! Typed errors of the library. Every message says what is wrong, where, and what to do.
+
+use std::path::PathBuf;
+
+/// Everything that can go wrong in shrinkwrap. The binary prints the message and exits non-zero.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    // ---- reading and writing -------------------------------------------------------------
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: unsupported file extension; use .obj, .ply, .off or .stl")]
+    UnsupportedFormat { path: PathBuf },
+    #[error("{path}: {message} (the file is malformed or truncated; re-export it from its source)")]
+    Parse { path: PathBuf, message: String },
+
+    // ---- input validation (checked before any work) --------------------------------------
+    #[error("the mesh is empty ({vertices} vertices, {faces} faces); give a closed triangle mesh")]
+    EmptyMesh { vertices: usize, faces: usize },
+    #[error(
+        "vertex {vertex} has a non-finite coordinate ({value}); remove or fix NaN/infinite values"
+    )]
+    NonFiniteCoordinate { vertex: usize, value: f64 },
+    #[error(
+        "face {face} refers to vertex {index}, but the mesh has only {vertices} vertices; the file is corrupt"
+    )]
+    IndexOutOfRange { face: usize, index: u64, vertices: usize },
+    #[error(
+        "the mesh is not closed: {boundary_edges} boundary edges in {boundary_loops} holes (first at vertices {first_edge:?}); fill the holes (e.g. MeshLab 'Close Holes') and retry"
+    )]
+    NotClosed { boundary_edges: usize, boundary_loops: usize, first_edge: [u32; 2] },
+    #[error(
+        "{count} non-manifold edges (more than two faces share an edge; first at vertices {first_edge:?}); remove duplicate or fin faces and retry"
+    )]
+    NonManifoldEdge { count: usize, first_edge: [u32; 2] },
+    #[error(
+        "{count} non-manifold (pinch) vertices (first: vertex {first_vertex}, whose faces form {fans} separate fans); split the vertex into one per fan and retry"
+    )]
+    NonManifoldVertex { count: usize, first_vertex: usize, fans: usize },
+    #[error(
+        "the mesh has {components} connected components (sizes in faces: {sizes:?}); remesh one closed surface at a time"
+    )]
+    MultipleComponents { components: usize, sizes: Vec<usize> },
+    #[error(
+        "the mesh has genus {genus} (Euler characteristic {euler}); shrink wrapping needs genus 0 (a sphere-like surface without handles)"
+    )]
+    NotGenusZero { genus: i64, euler: i64 },
+    #[error("the mesh is not orientable (a Moebius-like strip); it cannot be remeshed")]
+    NotOrientable,
+    #[error(
+        "{count} degenerate (zero-area) faces (first: face {first_face}); collapse or remove them (e.g. MeshLab 'Remove Zero Area Faces') and retry"
+    )]
+    DegenerateFaces { count: usize, first_face: usize },
+
+    // ---- pipeline --------------------------------------------------------------------------
+    #[error("sphere parameterization failed: {0}")]
+    Parameterization(String),
+    #[error("invalid option: {0}")]
+    InvalidOption(String),
+    #[error("{stage} failed: {message}")]
+    Pipeline { stage: &'static str, message: String },
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

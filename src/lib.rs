@@ -1,0 +1,26 @@
+//! shrinkwrap: remeshing of closed genus-zero triangle meshes into meshes with subdivision
+//! connectivity, after Kobbelt, Vorsatz, Labsik & Seidel, "A Shrink Wrapping Approach to
+//! Remeshing Polygonal Surfaces" (Eurographics 1999).
+//!
+//! The pipeline, one module per stage:
+//! - [`mesh`]: the triangle mesh, its I/O and the validation of the input (Sect. 2);
+//! - [`sphere`]: the bijective parameterization of M over the unit sphere (Sect. 6);
+//! - [`base`]: the base mesh S0 with equal-area cells (Sect. 6);
+//! - [`subdivide`]: the 1-to-4 split that links the levels (Sect. 2);
+//! - [`kernels`]: the heavy loops (umbrella relaxation, sphere evaluation, ray projection) as
+//!   CPU references of the GPU kernels (Sect. 4, 7);
+//! - [`wrap`]: the multi-level shrink wrapping that drives them (Sect. 4, 7);
+//! - [`metrics`]: distances and shape statistics of the result.
+
+pub mod base;
+pub mod shapes;
+pub mod error;
+pub mod kernels;
+pub mod mesh;
+pub mod metrics;
+pub mod sphere;
+pub mod subdivide;
+pub mod wrap;
+
+pub use error::{Error, Result};
+pub use mesh::TriMesh;

@@ -1,0 +1,1 @@
+//! Distances and shape statistics (stub: being written).

@@ -1,0 +1,1 @@
+//! Shapes built in code (stub: being written).
