@@ -1,1 +1,363 @@
-//! (being written)
+//! The base mesh S0 (paper Sect. 6).
+//!
+//! Start from an icosahedron C on the unit sphere. Every triangle t of M' goes to the cell
+//! (face of C) containing the central projection of its centroid; a cell's area is the summed
+//! area of the ORIGINAL triangles of M in it. Then alternate: density-weighted umbrella
+//! relaxation of C's vertices on the sphere (a vertex's density is the summed area of its
+//! cells), re-projecting and re-assigning after every step; and, while the cell areas still vary
+//! too much, split the edges whose two cells have the largest summed area (bisecting both).
+//! S0 = F(C).
+//!
+//! Departures from the paper: several non-adjacent edges are split per round (the paper splits
+//! one), and a relaxation step that would flip a cell of C on the sphere is undone for the
+//! vertices involved, so C stays a valid spherical triangulation.
+
+use crate::mesh::Topology;
+use crate::{TriMesh, metrics::coefficient_of_variation};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::HashMap;
+
+/// How the base mesh is grown.
+#[derive(Clone, Debug)]
+pub struct BaseOptions {
+    /// Exact target face count (grown by splits until reached). `None`: stop when the cell
+    /// areas are near equal (`cv_target`) or `max_faces` is reached.
+    pub target_faces: Option<usize>,
+    /// Coefficient of variation of the cell areas that counts as "near equal". Default 0.1.
+    pub cv_target: f64,
+    /// Upper bound on the face count when no target is given. Default 128.
+    pub max_faces: usize,
+}
+
+impl Default for BaseOptions {
+    fn default() -> Self {
+        Self { target_faces: None, cv_target: 0.1, max_faces: 128 }
+    }
+}
+
+/// The base mesh on the sphere, before evaluation through F.
+#[derive(Clone, Debug)]
+pub struct BaseMesh {
+    /// Vertices of C on the unit sphere.
+    pub sphere: Vec<DVec3>,
+    pub faces: Vec<[u32; 3]>,
+    /// Coefficient of variation of the cell areas (areas measured on M).
+    pub cell_area_cv: f64,
+    pub splits: usize,
+    pub relax_steps: usize,
+}
+
+/// The regular icosahedron on the unit sphere, faces counter-clockwise seen from outside.
+pub fn icosahedron() -> (Vec<DVec3>, Vec<[u32; 3]>) {
+    let t = (1.0 + 5f64.sqrt()) / 2.0;
+    let v = [
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
+    ];
+    let f = vec![
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
+    ];
+    (v.iter().map(|p| DVec3::from_array(*p).normalize()).collect(), f)
+}
+
+#[inline]
+fn det(a: DVec3, b: DVec3, c: DVec3) -> f64 {
+    a.dot(b.cross(c))
+}
+
+/// Face adjacency: `adj[f][k]` is the face across the edge (corner k, corner k+1) of f.
+fn face_adjacency(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let mut by_edge = HashMap::with_capacity(faces.len() * 3);
+    for (f, face) in faces.iter().enumerate() {
+        for k in 0..3 {
+            by_edge.insert((face[k], face[(k + 1) % 3]), f as u32);
+        }
+    }
+    faces
+        .iter()
+        .map(|face| {
+            let mut a = [u32::MAX; 3];
+            for k in 0..3 {
+                a[k] = by_edge.get(&(face[(k + 1) % 3], face[k])).copied().unwrap_or(u32::MAX);
+            }
+            a
+        })
+        .collect()
+}
+
+/// Locate q in a spherical triangulation by walking from `start`; brute force if the walk
+/// does not settle (it can cycle on non-Delaunay triangulations).
+fn locate(q: DVec3, start: u32, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]]) -> u32 {
+    let mut f = start as usize;
+    'walk: for _ in 0..4 * faces.len() + 8 {
+        let face = faces[f];
+        let mut worst = 0.0;
+        let mut next = usize::MAX;
+        for k in 0..3 {
+            let d = det(q, pts[face[k] as usize], pts[face[(k + 1) % 3] as usize]);
+            if d < worst {
+                worst = d;
+                next = k;
+            }
+        }
+        if next == usize::MAX {
+            return f as u32;
+        }
+        let n = adj[f][next];
+        if n == u32::MAX {
+            break 'walk;
+        }
+        f = n as usize;
+    }
+    // Fallback: the face with the best (largest) minimum edge determinant.
+    (0..faces.len())
+        .max_by(|&a, &b| {
+            let s = |f: usize| {
+                let face = faces[f];
+                (0..3)
+                    .map(|k| det(q, pts[face[k] as usize], pts[face[(k + 1) % 3] as usize]))
+                    .fold(f64::INFINITY, f64::min)
+            };
+            s(a).total_cmp(&s(b))
+        })
+        .unwrap_or(0) as u32
+}
+
+struct Cells<'a> {
+    /// Sample directions (central projection of the centroid of each triangle of M').
+    dirs: Vec<DVec3>,
+    /// Area on M of each sample's triangle.
+    weights: &'a [f64],
+    cell: Vec<u32>,
+}
+
+impl Cells<'_> {
+    fn assign(&mut self, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]]) {
+        let dirs = &self.dirs;
+        self.cell
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, c)| *c = locate(dirs[i], (*c).min(faces.len() as u32 - 1), pts, faces, adj));
+    }
+
+    fn areas(&self, face_count: usize) -> Vec<f64> {
+        let mut a = vec![0.0; face_count];
+        for (i, &c) in self.cell.iter().enumerate() {
+            a[c as usize] += self.weights[i];
+        }
+        a
+    }
+}
+
+/// Build the base mesh on the sphere for M (with sphere map `sphere`).
+pub fn build(mesh: &TriMesh, sphere: &[DVec3], opts: &BaseOptions) -> BaseMesh {
+    let (mut pts, mut faces) = icosahedron();
+    let weights: Vec<f64> = (0..mesh.faces.len()).into_par_iter().map(|f| mesh.face_area(f)).collect();
+    let dirs: Vec<DVec3> = mesh
+        .faces
+        .par_iter()
+        .map(|&[a, b, c]| (sphere[a as usize] + sphere[b as usize] + sphere[c as usize]).normalize())
+        .collect();
+    let mut cells = Cells { cell: vec![0; dirs.len()], dirs, weights: &weights };
+    let mut adj = face_adjacency(&faces);
+    cells.assign(&pts, &faces, &adj);
+    let mut splits = 0;
+    let mut relax_steps = 0;
+    loop {
+        relax_steps += relax_round(&mut pts, &faces, &adj, &mut cells);
+        let areas = cells.areas(faces.len());
+        let cv = coefficient_of_variation(&areas);
+        if std::env::var_os("SW_DEBUG").is_some() {
+            eprintln!("base: {} faces cv {cv:.3} steps {relax_steps}", faces.len());
+        }
+        let want_more = match opts.target_faces {
+            Some(t) => faces.len() < t,
+            None => cv > opts.cv_target && faces.len() + 2 <= opts.max_faces,
+        };
+        if !want_more {
+            return BaseMesh { sphere: pts, faces, cell_area_cv: cv, splits, relax_steps };
+        }
+        let budget = match opts.target_faces {
+            Some(t) => t.saturating_sub(faces.len()) / 2,
+            None => (opts.max_faces - faces.len()) / 2,
+        }
+        .max(1)
+        .min((faces.len() / 10).max(1));
+        let old = faces.len();
+        splits += split_largest(&mut pts, &mut faces, &areas, budget);
+        adj = face_adjacency(&faces);
+        // Faces keep their ids where they survive; new faces start the walk from 0.
+        for c in cells.cell.iter_mut() {
+            if *c as usize >= old {
+                *c = 0;
+            }
+        }
+        cells.assign(&pts, &faces, &adj);
+    }
+}
+
+/// Density-weighted umbrella relaxation of C on the sphere until the vertices settle.
+/// Returns the number of steps taken.
+fn relax_round(pts: &mut [DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]], cells: &mut Cells) -> usize {
+    let topo = Topology::new(pts.len(), faces);
+    let mut vf: Vec<Vec<u32>> = vec![Vec::new(); pts.len()];
+    for (f, face) in faces.iter().enumerate() {
+        for &v in face {
+            vf[v as usize].push(f as u32);
+        }
+    }
+    const STEPS: usize = 120;
+    for step in 0..STEPS {
+        let areas = cells.areas(faces.len());
+        let mean = areas.iter().sum::<f64>() / areas.len() as f64;
+        let density: Vec<f64> = vf.iter().map(|fs| fs.iter().map(|&f| areas[f as usize]).sum()).collect();
+        let alpha = 0.5 * (1.0 - step as f64 / STEPS as f64).max(0.1);
+        let old = pts.to_vec();
+        // M-area per unit sphere area of each cell (a cell with no samples still wants to grow).
+        let rho: Vec<f64> = faces
+            .iter()
+            .zip(&areas)
+            .map(|(f, &a)| {
+                let (p, q, r) = (old[f[0] as usize], old[f[1] as usize], old[f[2] as usize]);
+                (a + 0.01 * mean) / (0.5 * (q - p).cross(r - p).length()).max(1e-300)
+            })
+            .collect();
+        let mut max_move = 0.0f64;
+        for v in 0..pts.len() {
+            // Density-weighted umbrella (eq. 1), as in the paper ...
+            let mut c = DVec3::ZERO;
+            let mut w = 0.0;
+            let mut shortest = f64::INFINITY;
+            for &j in topo.neighbours(v) {
+                c += old[j as usize] * density[j as usize];
+                w += density[j as usize];
+                shortest = shortest.min((old[j as usize] - old[v]).length());
+            }
+            if w <= 0.0 {
+                continue;
+            }
+            let umbrella = alpha * (c / w - old[v]);
+            // ... plus a damped Gauss-Newton step on sum_f (A_f - mean)^2, which the umbrella
+            // alone does not drive to zero once the base has been split.
+            let mut g = DVec3::ZERO;
+            let mut h = 0.0;
+            for &f in &vf[v] {
+                let face = faces[f as usize];
+                let k = face.iter().position(|&x| x as usize == v).unwrap_or(0);
+                let (b, cc) = (old[face[(k + 1) % 3] as usize], old[face[(k + 2) % 3] as usize]);
+                let n = (b - old[v]).cross(cc - old[v]).normalize_or_zero();
+                let da = 0.5 * n.cross(cc - b) * rho[f as usize];
+                g += (areas[f as usize] - mean) * da;
+                h += da.length_squared();
+            }
+            let mut step_v = umbrella * 0.3;
+            if h > 0.0 {
+                step_v -= 0.5 * g / h;
+            }
+            let len = step_v.length();
+            if len > 0.25 * shortest {
+                step_v *= 0.25 * shortest / len;
+            }
+            let p = (old[v] + step_v).normalize();
+            max_move = max_move.max((p - old[v]).length());
+            pts[v] = p;
+        }
+        // Undo moves around any cell that would flip on the sphere.
+        for _ in 0..8 {
+            let bad: Vec<usize> = faces
+                .iter()
+                .enumerate()
+                .filter(|(_, f)| det(pts[f[0] as usize], pts[f[1] as usize], pts[f[2] as usize]) <= 0.0)
+                .map(|(i, _)| i)
+                .collect();
+            if bad.is_empty() {
+                break;
+            }
+            for f in bad {
+                for &v in &faces[f] {
+                    pts[v as usize] = old[v as usize];
+                }
+            }
+        }
+        cells.assign(pts, faces, adj);
+        if max_move < 1e-5 {
+            return step + 1;
+        }
+    }
+    STEPS
+}
+
+/// Split up to `budget` edges with the largest summed area of their two cells, no cell twice.
+/// The new vertex is the spherical midpoint; both cells are bisected. Returns splits made.
+fn split_largest(pts: &mut Vec<DVec3>, faces: &mut Vec<[u32; 3]>, areas: &[f64], budget: usize) -> usize {
+    let mut by_edge: HashMap<(u32, u32), u32> = HashMap::new();
+    for (f, face) in faces.iter().enumerate() {
+        for k in 0..3 {
+            by_edge.insert((face[k], face[(k + 1) % 3]), f as u32);
+        }
+    }
+    let mut edges: Vec<(f64, u32, u32, u32, u32)> = Vec::new();
+    for (&(a, b), &f) in &by_edge {
+        if a < b {
+            if let Some(&g) = by_edge.get(&(b, a)) {
+                edges.push((areas[f as usize] + areas[g as usize], a, b, f, g));
+            }
+        }
+    }
+    // Largest first; ties by vertex ids so the result does not depend on hash order.
+    edges.sort_by(|x, y| y.0.total_cmp(&x.0).then((x.1, x.2).cmp(&(y.1, y.2))));
+    let mut touched = vec![false; faces.len()];
+    let mut done = 0;
+    for &(_, a, b, f, g) in &edges {
+        if done == budget {
+            break;
+        }
+        if touched[f as usize] || touched[g as usize] {
+            continue;
+        }
+        touched[f as usize] = true;
+        touched[g as usize] = true;
+        let m = pts.len() as u32;
+        pts.push((pts[a as usize] + pts[b as usize]).normalize());
+        for (face_id, from, to) in [(f, a, b), (g, b, a)] {
+            // Face (from, to, x) becomes (from, m, x) and a new face (m, to, x).
+            let face = faces[face_id as usize];
+            let k = (0..3).find(|&k| face[k] == from && face[(k + 1) % 3] == to).unwrap_or(0);
+            let x = face[(k + 2) % 3];
+            faces[face_id as usize] = [from, m, x];
+            faces.push([m, to, x]);
+        }
+        done += 1;
+    }
+    done
+}

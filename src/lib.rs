@@ -17,6 +17,7 @@ pub mod shapes;
 pub mod error;
 pub mod kernels;
 pub mod mesh;
+
 pub mod metrics;
 pub mod sphere;
 pub mod subdivide;
@@ -24,3 +25,4 @@ pub mod wrap;
 
 pub use error::{Error, Result};
 pub use mesh::TriMesh;
+

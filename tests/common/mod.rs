@@ -1,0 +1,84 @@
+//! Shared helpers of the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// The folder of real test meshes: `SHRINKWRAP_MESHES`, else `../shared/meshes`.
+/// `None` (with a message) when it is absent, so that tests needing it can skip.
+pub fn meshes_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("SHRINKWRAP_MESHES")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("skipping: mesh folder {} not found (set SHRINKWRAP_MESHES)", dir.display());
+        None
+    }
+}
+
+/// The eight developer meshes of the shared set.
+pub const REAL_MESHES: [&str; 8] = [
+    "decimated-knight.off",
+    "spot.obj",
+    "fandisk.off",
+    "hammer.obj",
+    "armadillo.obj",
+    "horse.ply",
+    "scorpion.obj",
+    "igea.ply",
+];
+
+/// Check the nesting convention between two consecutive levels, written independently of
+/// the library: level k+1 keeps level k's vertices first, then one vertex per edge of level k
+/// in order of first appearance (faces in order, edges a-b, b-c, c-a), and faces 4i..4i+3 are
+/// [a,ab,ca], [ab,b,bc], [ca,bc,c], [ab,bc,ca].
+pub fn check_nesting(
+    coarse_v: usize,
+    coarse: &[[u32; 3]],
+    fine_v: usize,
+    fine: &[[u32; 3]],
+) -> Result<(), String> {
+    use std::collections::HashMap;
+    if fine.len() != 4 * coarse.len() {
+        return Err(format!("{} fine faces for {} coarse faces", fine.len(), coarse.len()));
+    }
+    let mut edge_vertex: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut next = coarse_v as u32;
+    for (i, &[a, b, c]) in coarse.iter().enumerate() {
+        let mut id = |p: u32, q: u32| {
+            *edge_vertex.entry((p.min(q), p.max(q))).or_insert_with(|| {
+                next += 1;
+                next - 1
+            })
+        };
+        let (ab, bc, ca) = (id(a, b), id(b, c), id(c, a));
+        let want = [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]];
+        if fine[4 * i..4 * i + 4] != want {
+            return Err(format!("children of face {i} are {:?}, expected {:?}", &fine[4 * i..4 * i + 4], want));
+        }
+    }
+    if fine_v != next as usize {
+        return Err(format!("fine level has {fine_v} vertices, expected {next}"));
+    }
+    Ok(())
+}
+
+/// V - E + F of a face list over `v` vertices.
+pub fn euler(v: usize, faces: &[[u32; 3]]) -> i64 {
+    let mut edges: Vec<(u32, u32)> =
+        faces.iter().flat_map(|f| (0..3).map(move |k| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3])))).collect();
+    edges.sort_unstable();
+    edges.dedup();
+    v as i64 - edges.len() as i64 + faces.len() as i64
+}
+
+/// Every undirected edge in exactly two faces, once in each direction (closed, oriented).
+pub fn closed_and_oriented(faces: &[[u32; 3]]) -> bool {
+    let mut directed: Vec<(u32, u32)> = faces.iter().flat_map(|f| (0..3).map(move |k| (f[k], f[(k + 1) % 3]))).collect();
+    directed.sort_unstable();
+    if directed.windows(2).any(|w| w[0] == w[1]) {
+        return false;
+    }
+    directed.iter().all(|&(a, b)| directed.binary_search(&(b, a)).is_ok())
+}

@@ -1,0 +1,112 @@
+//! End-to-end invariants of the hierarchy, on shapes built in code and on every real mesh.
+
+mod common;
+
+use common::*;
+use shrinkwrap::kernels::CpuKernels;
+use shrinkwrap::metrics::ClosestPoint;
+use shrinkwrap::{Options, Remeshed, TriMesh, mesh::io, shapes};
+
+fn run(mesh: TriMesh, levels: u32) -> Remeshed {
+    let mut opts = Options::default();
+    opts.wrap.levels = levels;
+    shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).expect("remesh succeeds")
+}
+
+/// The invariants every run must satisfy, whatever the input.
+fn check_hierarchy(name: &str, r: &Remeshed) {
+    let levels = &r.hierarchy.levels;
+    let f0 = levels[0].faces.len();
+    let diag = r.input.diagonal();
+    let on_m = ClosestPoint::new(&r.input);
+    assert!(f0 >= 20, "{name}: base has {f0} faces");
+    assert!(f0 <= 150, "{name}: base has {f0} faces, more than 150");
+    for (k, level) in levels.iter().enumerate() {
+        assert_eq!(level.faces.len(), f0 * 4usize.pow(k as u32), "{name}: F at level {k}");
+        assert_eq!(euler(level.positions.len(), &level.faces), 2, "{name}: V-E+F at level {k}");
+        assert!(closed_and_oriented(&level.faces), "{name}: level {k} not closed and oriented");
+        assert!(level.signed_volume() > 0.0, "{name}: level {k} faces point inward");
+        let worst = level.positions.iter().map(|&p| on_m.query(p).dist).fold(0.0, f64::max);
+        assert!(worst <= 1e-5 * diag, "{name}: level {k} has a vertex {:.2e} of the diagonal off M", worst / diag);
+        if k > 0 {
+            let prev = &levels[k - 1];
+            check_nesting(prev.positions.len(), &prev.faces, level.positions.len(), &level.faces)
+                .unwrap_or_else(|e| panic!("{name}: nesting {}→{k}: {e}", k - 1));
+        }
+    }
+    let finest = levels.last().unwrap();
+    assert_eq!(r.param().len(), finest.positions.len());
+    for (v, c) in r.param().iter().enumerate() {
+        assert!((c.face as usize) < f0, "{name}: vertex {v} in base face {}", c.face);
+        let s: f64 = c.bary.iter().sum();
+        assert!((s - 1.0).abs() < 1e-12 && c.bary.iter().all(|&b| (0.0..=1.0).contains(&b)), "{name}: bary {:?}", c.bary);
+    }
+    assert_eq!(r.summary.sphere_flips, 0, "{name}: flipped sphere triangles");
+}
+
+/// The base coordinates of S_m reproduce its connectivity: evaluating the parameterization on
+/// the base mesh's own vertices gives, for vertices that were base vertices, their corner.
+#[test]
+fn base_vertices_sit_at_corners_of_their_base_face() {
+    let r = run(shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 4), 2);
+    let base = &r.hierarchy.levels[0];
+    for (v, c) in r.param().iter().take(base.positions.len()).enumerate() {
+        let corner = base.faces[c.face as usize].iter().position(|&x| x as usize == v);
+        let k = corner.unwrap_or_else(|| panic!("base vertex {v} not a corner of its face {}", c.face));
+        assert_eq!(c.bary[k], 1.0);
+    }
+}
+
+#[test]
+fn hierarchy_invariants_on_generated_shapes() {
+    use glam::DVec3;
+    let cases = [
+        ("icosphere", shapes::icosphere(4)),
+        ("ellipsoid", shapes::ellipsoid(DVec3::new(3.0, 1.0, 0.5), 4)),
+        ("demo", shapes::demo_shape()),
+    ];
+    for (name, mesh) in cases {
+        let r = run(mesh, 3);
+        check_hierarchy(name, &r);
+    }
+}
+
+#[test]
+fn demo_shape_quality_at_level_4() {
+    let r = run(shapes::demo_shape(), 4);
+    check_hierarchy("demo", &r);
+    let s = &r.summary;
+    let d = s.distances.as_ref().unwrap();
+    eprintln!("demo: {s:#?}");
+    assert!(d.hausdorff < 0.01, "Hausdorff {}", d.hausdorff);
+    assert!(s.angles.p1_deg >= 20.0, "1st percentile min angle {}", s.angles.p1_deg);
+    assert_eq!(s.folded_edges, 0);
+}
+
+#[test]
+fn every_real_mesh_remeshes_to_level_5() {
+    let Some(dir) = meshes_dir() else { return };
+    for name in REAL_MESHES {
+        let path = dir.join(name);
+        let loaded = io::read_mesh(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let t = std::time::Instant::now();
+        let r = run(loaded.mesh, 5);
+        let s = &r.summary;
+        let d = s.distances.as_ref().unwrap();
+        eprintln!(
+            "{name}: base {} F {} Hausdorff {:.3}% RMS {:.4}% angle min {:.1} p1 {:.1} <5°: {} folds {} patchCV {:.3} in {:.1}s {:?}",
+            s.base_faces,
+            s.output_faces,
+            d.hausdorff * 100.0,
+            d.rms * 100.0,
+            s.angles.min_deg,
+            s.angles.p1_deg,
+            s.angles.below_5deg,
+            s.folded_edges,
+            s.patch_area_cv,
+            t.elapsed().as_secs_f64(),
+            s.per_level.iter().map(|l| l.domain).collect::<Vec<_>>(),
+        );
+        check_hierarchy(name, &r);
+    }
+}
