@@ -12,7 +12,15 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: unsupported file extension; use .obj, .ply, .off or .stl")]
+    #[error("cannot write {path}: {source} (check that the folder exists and is writable)")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(
+        "{path}: unsupported file extension; use .obj, .ply, .off or .stl (.obj or .ply for output)"
+    )]
     UnsupportedFormat { path: PathBuf },
     #[error("{path}: {message} (the file is malformed or truncated; re-export it from its source)")]
     Parse { path: PathBuf, message: String },
@@ -27,11 +35,19 @@ pub enum Error {
     #[error(
         "face {face} refers to vertex {index}, but the mesh has only {vertices} vertices; the file is corrupt"
     )]
-    IndexOutOfRange { face: usize, index: u64, vertices: usize },
+    IndexOutOfRange {
+        face: usize,
+        index: u64,
+        vertices: usize,
+    },
     #[error(
         "the mesh is not closed: {boundary_edges} boundary edges in {boundary_loops} holes (first at vertices {first_edge:?}); fill the holes (e.g. MeshLab 'Close Holes') and retry"
     )]
-    NotClosed { boundary_edges: usize, boundary_loops: usize, first_edge: [u32; 2] },
+    NotClosed {
+        boundary_edges: usize,
+        boundary_loops: usize,
+        first_edge: [u32; 2],
+    },
     #[error(
         "{count} non-manifold edges (more than two faces share an edge; first at vertices {first_edge:?}); remove duplicate or fin faces and retry"
     )]
@@ -39,11 +55,18 @@ pub enum Error {
     #[error(
         "{count} non-manifold (pinch) vertices (first: vertex {first_vertex}, whose faces form {fans} separate fans); split the vertex into one per fan and retry"
     )]
-    NonManifoldVertex { count: usize, first_vertex: usize, fans: usize },
+    NonManifoldVertex {
+        count: usize,
+        first_vertex: usize,
+        fans: usize,
+    },
     #[error(
         "the mesh has {components} connected components (sizes in faces: {sizes:?}); remesh one closed surface at a time"
     )]
-    MultipleComponents { components: usize, sizes: Vec<usize> },
+    MultipleComponents {
+        components: usize,
+        sizes: Vec<usize>,
+    },
     #[error(
         "the mesh has genus {genus} (Euler characteristic {euler}); shrink wrapping needs genus 0 (a sphere-like surface without handles)"
     )]
@@ -61,7 +84,10 @@ pub enum Error {
     #[error("invalid option: {0}")]
     InvalidOption(String),
     #[error("{stage} failed: {message}")]
-    Pipeline { stage: &'static str, message: String },
+    Pipeline {
+        stage: &'static str,
+        message: String,
+    },
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
