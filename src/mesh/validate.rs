@@ -80,15 +80,16 @@ pub fn validate(mesh: TriMesh) -> Result<(TriMesh, Vec<String>)> {
     let mut edges = Edges::new(&faces);
 
     // A mesh split at seams: merge exactly equal positions on the boundary if that closes it.
-    if !edges.boundary.is_empty() && edges.nonmanifold.is_empty() {
-        if let Some((p, o, f, e, merged)) = try_merge_boundary(&positions, &orig, &faces, &edges) {
-            notes.push(format!(
-                "merged {merged} duplicated vertices on {} boundary edges (the mesh was split at \
-                 seams); it is now closed",
-                edges.boundary.len()
-            ));
-            (positions, orig, faces, edges) = (p, o, f, e);
-        }
+    if !edges.boundary.is_empty()
+        && edges.nonmanifold.is_empty()
+        && let Some((p, o, f, e, merged)) = try_merge_boundary(&positions, &orig, &faces, &edges)
+    {
+        notes.push(format!(
+            "merged {merged} duplicated vertices on {} boundary edges (the mesh was split at \
+             seams); it is now closed",
+            edges.boundary.len()
+        ));
+        (positions, orig, faces, edges) = (p, o, f, e);
     }
 
     if let Some(&[a, b]) = edges.nonmanifold.first() {

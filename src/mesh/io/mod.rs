@@ -79,12 +79,20 @@ pub fn read_mesh_from_bytes(bytes: &[u8], ext: &str) -> Result<Loaded> {
 }
 
 fn read_bytes(bytes: &[u8], format: Format, path: &Path) -> Result<Loaded> {
-    match format {
+    let loaded = match format {
         Format::Obj => obj::read(bytes, path),
         Format::Ply => ply::read(bytes, path),
         Format::Off => off::read(bytes, path),
         Format::Stl => stl::read(bytes, path),
+    }?;
+    // A file without faces (a point cloud, or nothing at all) is no surface.
+    if loaded.mesh.faces.is_empty() {
+        return Err(Error::EmptyMesh {
+            vertices: loaded.mesh.positions.len(),
+            faces: 0,
+        });
     }
+    Ok(loaded)
 }
 
 /// Write a mesh by extension (.obj or .ply), atomically (temporary name, then rename).

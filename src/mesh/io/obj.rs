@@ -113,8 +113,12 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Loaded> {
                     .ok()
                     .filter(|k| IGNORED.contains(k));
                 if known.is_none() {
+                    // Tolerate statements that look like OBJ keywords (exporter extensions).
                     let plain = key.len() <= 32
-                        && key.iter().all(|b| b.is_ascii_alphanumeric() || *b == b'_');
+                        && key[0].is_ascii_lowercase()
+                        && key
+                            .iter()
+                            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || *b == b'_');
                     if !plain {
                         return Err(parse_err(
                             path,

@@ -326,7 +326,8 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Loaded> {
     let nv = elements
         .iter()
         .find(|e| e.name == "vertex")
-        .map_or(0, |e| e.count as usize);
+        .map(|e| e.count as usize)
+        .ok_or_else(|| parse_err(path, "the PLY header declares no 'vertex' element"))?;
 
     let mut body = Body {
         data,

@@ -98,12 +98,14 @@ fn read_ascii(bytes: &[u8], path: &Path) -> Result<(Vec<DVec3>, usize)> {
     let mut out = Vec::with_capacity(bytes.len() / 80);
     let mut loop_pts: Vec<DVec3> = Vec::new();
     let mut in_loop = false;
+    let mut ended = false;
     let mut fanned = 0usize;
     for (ln, line) in super::lines(bytes) {
         let mut t = tokens(line);
         let Some(key) = t.next() else { continue };
         match key {
-            b"solid" | b"endsolid" => {} // the rest of the line is a name
+            b"solid" => {} // the rest of the line is a name
+            b"endsolid" => ended = true,
             b"facet" | b"endfacet" => {
                 if in_loop {
                     return Err(parse_err(
@@ -164,6 +166,12 @@ fn read_ascii(bytes: &[u8], path: &Path) -> Result<(Vec<DVec3>, usize)> {
         return Err(parse_err(
             path,
             "truncated: the last facet loop is not closed",
+        ));
+    }
+    if !ended {
+        return Err(parse_err(
+            path,
+            "truncated: the ASCII STL has no 'endsolid' line",
         ));
     }
     Ok((out, fanned))
