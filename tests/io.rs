@@ -282,6 +282,8 @@ fn stl_ascii_and_binary() {
     let l = read_mesh(&a).unwrap();
     assert_same_shape(&l.mesh, &tetra());
     assert!(l.notes[0].contains("merged 12"), "{:?}", l.notes);
+    let upper = tetra_stl_ascii().to_uppercase();
+    assert_same_shape(&read_str(&upper, "stl").unwrap().mesh, &tetra());
     // Binary, including a header that starts with "solid" (some exporters do that).
     for header in [&b"binary"[..], b"solid but binary"] {
         let b = dir.path().join("t.STL");

@@ -424,3 +424,19 @@ fn real_bad_meshes_are_rejected() {
         r => panic!("fertility: {r:?}"),
     }
 }
+#[test]
+fn real_bad_mesh_messages_say_what_and_where() {
+    let Some(dir) = meshes_dir() else { return };
+    for (n, want) in [
+        ("bad/stanford-bunny.obj", "223 boundary edges in 5 holes"),
+        (
+            "bad/cow.obj",
+            "vertex 253, whose faces form 2 separate fans",
+        ),
+        ("bad/fertility.off", "genus 4"),
+    ] {
+        let l = read_mesh(&dir.join(n)).unwrap();
+        let msg = validate(l.mesh).unwrap_err().to_string();
+        assert!(msg.contains(want), "{n}: {msg}");
+    }
+}

@@ -21,7 +21,10 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Loaded> {
                 .iter()
                 .position(|b| !b.is_ascii_whitespace())
                 .unwrap_or(bytes.len());
-            if bytes[start..].starts_with(b"solid") {
+            if bytes[start..]
+                .get(..5)
+                .is_some_and(|s| s.eq_ignore_ascii_case(b"solid"))
+            {
                 let (c, f) = read_ascii(bytes, path)?;
                 fanned = f;
                 c
@@ -103,7 +106,8 @@ fn read_ascii(bytes: &[u8], path: &Path) -> Result<(Vec<DVec3>, usize)> {
     for (ln, line) in super::lines(bytes) {
         let mut t = tokens(line);
         let Some(key) = t.next() else { continue };
-        match key {
+        let key = key.to_ascii_lowercase();
+        match key.as_slice() {
             b"solid" => {} // the rest of the line is a name
             b"endsolid" => ended = true,
             b"facet" | b"endfacet" => {
@@ -157,7 +161,7 @@ fn read_ascii(bytes: &[u8], path: &Path) -> Result<(Vec<DVec3>, usize)> {
             _ => {
                 return Err(parse_err(
                     path,
-                    format!("line {ln}: unexpected '{}' in ASCII STL", show(key)),
+                    format!("line {ln}: unexpected '{}' in ASCII STL", show(&key)),
                 ));
             }
         }
