@@ -566,3 +566,24 @@ fn real_meshes_round_trip() {
         }
     }
 }
+
+#[test]
+fn real_mesh_through_binary_stl_is_merged_back() {
+    let Some(dir) = meshes_dir() else { return };
+    let m = read_mesh(&dir.join("decimated-knight.off")).unwrap().mesh;
+    let mut b = vec![0u8; 80];
+    b.extend_from_slice(&(m.faces.len() as u32).to_le_bytes());
+    for f in 0..m.faces.len() {
+        b.extend_from_slice(&[0u8; 12]);
+        for p in m.corners(f) {
+            for c in [p.x, p.y, p.z] {
+                b.extend_from_slice(&(c as f32).to_le_bytes());
+            }
+        }
+        b.extend_from_slice(&[0u8; 2]);
+    }
+    let l = read_mesh_from_bytes(&b, "stl").unwrap();
+    assert_eq!((l.mesh.positions.len(), l.mesh.faces.len()), (502, 1000));
+    let (v, _) = shrinkwrap::mesh::validate::validate(l.mesh).unwrap();
+    assert_eq!(v.euler_characteristic(), 2);
+}

@@ -160,12 +160,7 @@ impl Topology {
             ring[fill[b as usize] as usize] = a;
             fill[b as usize] += 1;
         }
-        Self {
-            edges,
-            face_edges,
-            ring_offsets,
-            ring,
-        }
+        Self { edges, face_edges, ring_offsets, ring }
     }
 
     #[inline]

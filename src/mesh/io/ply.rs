@@ -388,7 +388,8 @@ pub(super) fn read(bytes: &[u8], path: &Path) -> Result<Loaded> {
                     ));
                 };
                 if !strips {
-                    sink.faces.reserve(e.count as usize);
+                    sink.faces
+                        .reserve(e.count.min(data.len() as u64 / 4) as usize);
                 }
                 for _ in 0..e.count {
                     for (k, p) in e.props.iter().enumerate() {
