@@ -386,8 +386,15 @@ fn real_meshes_validate() {
         assert_eq!((mesh.positions.len(), mesh.faces.len()), (v, f), "{name}");
         assert_eq!(mesh.euler_characteristic(), 2, "{name}");
         assert!(mesh.signed_volume() > 0.0, "{name}");
-        let flipped = notes.iter().any(|n| n.contains("inward"));
-        assert_eq!(flipped, name == "horse.ply", "{name}: {notes:?}");
+        // Nothing to repair but horse's inward orientation (igea's strips come out consistent).
+        if name == "horse.ply" {
+            assert!(
+                notes.len() == 1 && notes[0].contains("inward"),
+                "{name}: {notes:?}"
+            );
+        } else {
+            assert!(notes.is_empty(), "{name}: {notes:?}");
+        }
     }
 }
 
