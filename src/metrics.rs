@@ -1,1 +1,0 @@
-//! Distances and shape statistics (stub: being written).

@@ -1,0 +1,18 @@
+//! Distances and shape statistics of a remeshing result.
+//!
+//! Not part of the paper: these are the measures used to judge a result. They are meant to agree
+//! with the independent script `shared/tools/quality.py` (trimesh based):
+//! - [`closest`]: exact closest point on a triangle mesh, accelerated by an obvhs `Bvh2`;
+//! - [`distances`]: two-sided surface distances (Hausdorff, RMS) relative to the reference
+//!   mesh's bounding-box diagonal, from area-proportional samples plus all vertices;
+//! - [`stats`]: per-triangle angle statistics, folded edges, coefficient of variation.
+
+pub mod closest;
+pub mod distances;
+pub mod stats;
+
+pub use closest::{ClosestPoint, Hit, closest_point_on_triangle};
+pub use distances::{
+    DistanceOptions, Distances, sample_surface, surface_distances, surface_distances_with,
+};
+pub use stats::{AngleStats, angle_stats, coefficient_of_variation, folded_edges};
