@@ -50,45 +50,77 @@ fn fan_valid(x: DVec3, fan: &Fan, sp: &[DVec3]) -> bool {
     fan.opp.iter().all(|&[b, c]| positive(x, sp[b as usize], sp[c as usize]))
 }
 
-/// Stretch energy of the fan with the free vertex at q (2D, in the tangent frame);
-/// `q2`/`q3` are the gnomonic projections of the fan's outer vertices, `d2`/`d3` the 3D edge
-/// vectors on M from the free vertex, `w` the 3D face areas.
-struct Local {
-    q: Vec<[DVec2; 2]>,
+/// L2 stretch (Sander et al. 2001) of one face, times its surface area `w`, with the
+/// parameter triangle (q1, q2, q3) in the plane and the surface triangle (0, p2, p3); and its
+/// gradient with respect to q1. None when the parameter triangle is not counter-clockwise.
+#[inline]
+fn face_stretch(q1: DVec2, q2: DVec2, q3: DVec2, p2: DVec3, p3: DVec3, w: f64) -> Option<(f64, DVec2)> {
+    let (s1, t1) = (q1.x, q1.y);
+    let (s2, t2, s3, t3) = (q2.x, q2.y, q3.x, q3.y);
+    let dd = (s2 - s1) * (t3 - t1) - (s3 - s1) * (t2 - t1);
+    if !(dd > 0.0) {
+        return None;
+    }
+    let ns = p2 * (t3 - t1) + p3 * (t1 - t2);
+    let nt = p2 * (s1 - s3) + p3 * (s2 - s1);
+    let nn = ns.length_squared() + nt.length_squared();
+    let inv = 1.0 / dd;
+    let e = 0.5 * w * nn * inv * inv;
+    let dn_ds = 2.0 * nt.dot(p2 - p3);
+    let dn_dt = 2.0 * ns.dot(p3 - p2);
+    let k = 0.5 * w * inv * inv;
+    let g = DVec2::new(
+        k * (dn_ds - 2.0 * nn * (t2 - t3) * inv),
+        k * (dn_dt - 2.0 * nn * (s3 - s2) * inv),
+    );
+    Some((e, g))
+}
+
+/// The fan of the free vertex: its outer sphere points, the 3D edge vectors on M from the free
+/// vertex, and the surface areas of its faces.
+pub(crate) struct Local {
+    y: Vec<[DVec3; 2]>,
     d: Vec<[DVec3; 2]>,
     w: Vec<f64>,
 }
 
 impl Local {
-    /// Energy and gradient at q1; None when a face is inverted in the plane.
+    pub(crate) fn new() -> Self {
+        Self { y: Vec::with_capacity(16), d: Vec::with_capacity(16), w: Vec::with_capacity(16) }
+    }
+
+    /// Stretch energy of the fan with the free vertex at the unit point x, each face's
+    /// parameter triangle being its chord triangle projected onto the plane normal to the
+    /// face's centroid direction (its signed area vanishes exactly when the spherical
+    /// triangle degenerates, which makes the energy a barrier against flips). With `grad`,
+    /// also an approximate gradient (frames held fixed) in the tangent plane at x.
     #[inline]
-    fn eval(&self, q1: DVec2, grad: bool) -> Option<(f64, DVec2)> {
+    fn eval(&self, x: DVec3, grad: bool) -> Option<(f64, DVec3)> {
         let mut e = 0.0;
-        let mut g = DVec2::ZERO;
+        let mut g = DVec3::ZERO;
         for i in 0..self.w.len() {
-            let [q2, q3] = self.q[i];
-            let [p2, p3] = self.d[i]; // p1 = 0
-            let (s1, t1) = (q1.x, q1.y);
-            let (s2, t2, s3, t3) = (q2.x, q2.y, q3.x, q3.y);
-            let dd = (s2 - s1) * (t3 - t1) - (s3 - s1) * (t2 - t1);
-            if dd <= 0.0 {
+            let [y, z] = self.y[i];
+            let m = x + y + z;
+            let ml = m.length();
+            if !(ml > 1e-9) {
                 return None;
             }
-            let ns = p2 * (t3 - t1) + p3 * (t1 - t2);
-            let nt = p2 * (s1 - s3) + p3 * (s2 - s1);
-            let nn = ns.length_squared() + nt.length_squared();
-            let inv = 1.0 / dd;
-            let w = self.w[i];
-            e += 0.5 * w * nn * inv * inv;
+            let nrm = m / ml;
+            let ey = y - x;
+            let ez = z - x;
+            let f1 = (ey - nrm * nrm.dot(ey)).try_normalize()?;
+            let f2 = nrm.cross(f1);
+            let q2 = DVec2::new(ey.dot(f1), ey.dot(f2));
+            let q3 = DVec2::new(ez.dot(f1), ez.dot(f2));
+            let [p2, p3] = self.d[i];
+            let (ef, gf) = face_stretch(DVec2::ZERO, q2, q3, p2, p3, self.w[i])?;
+            e += ef;
             if grad {
-                let dn_ds = 2.0 * nt.dot(p2 - p3);
-                let dn_dt = 2.0 * ns.dot(p3 - p2);
-                let dd_ds = t2 - t3;
-                let dd_dt = s3 - s2;
-                let k = 0.5 * w * inv * inv;
-                g.x += k * (dn_ds - 2.0 * nn * dd_ds * inv);
-                g.y += k * (dn_dt - 2.0 * nn * dd_dt * inv);
+                g += gf.x * f1 + gf.y * f2;
             }
+        }
+        if grad {
+            g -= x * x.dot(g);
         }
         Some((e, g))
     }
@@ -113,32 +145,25 @@ fn umbrella_move(x: DVec3, fan: &Fan, sp: &[DVec3]) -> DVec3 {
     x
 }
 
-/// One flip-free stretch-descent step of vertex `v` (or an umbrella move when its ring does
-/// not fit in a hemisphere). Returns the new position (the old one when nothing improves).
+/// One flip-free stretch-descent step of vertex `v`. Returns the new position (the old one
+/// when nothing improves).
 fn relax_vertex(v: usize, fan: &Fan, sp: &[DVec3], mp: &[DVec3], local: &mut Local) -> DVec3 {
     let x = sp[v];
-    let (e1, e2) = frame(x);
-    local.q.clear();
+    local.y.clear();
     local.d.clear();
     local.w.clear();
     let p1 = mp[v];
     let mut rmin = f64::INFINITY;
     for &[b, c] in fan.opp {
         let (yb, yc) = (sp[b as usize], sp[c as usize]);
-        let (hb, hc) = (yb.dot(x), yc.dot(x));
-        if hb < 0.3 || hc < 0.3 {
-            return umbrella_move(x, fan, sp);
-        }
-        let qb = DVec2::new(yb.dot(e1), yb.dot(e2)) / hb;
-        let qc = DVec2::new(yc.dot(e1), yc.dot(e2)) / hc;
-        rmin = rmin.min(qb.length());
+        rmin = rmin.min(yb.distance(x));
         let d2 = mp[b as usize] - p1;
         let d3 = mp[c as usize] - p1;
-        local.q.push([qb, qc]);
+        local.y.push([yb, yc]);
         local.d.push([d2, d3]);
         local.w.push(0.5 * d2.cross(d3).length() + 1e-300);
     }
-    let Some((e0, g)) = local.eval(DVec2::ZERO, true) else {
+    let Some((e0, g)) = local.eval(x, true) else {
         return umbrella_move(x, fan, sp);
     };
     let gl = g.length();
@@ -148,19 +173,16 @@ fn relax_vertex(v: usize, fan: &Fan, sp: &[DVec3], mp: &[DVec3], local: &mut Loc
     let dir = -g / gl;
     let mut s = 0.5 * rmin;
     for _ in 0..16 {
-        let q = dir * s;
-        if let Some((e, _)) = local.eval(q, false)
+        let cand = (x + s * dir).normalize();
+        let ev = local.eval(cand, false);
+        if let Some((e, _)) = ev
             && e < e0
+            && fan_valid(cand, fan, sp)
         {
-            let cand = (x + q.x * e1 + q.y * e2).normalize();
-            if fan_valid(cand, fan, sp) {
-                return cand;
-            }
-            s *= 0.5;
-            continue;
+            return cand;
         }
         // parabola through (0, e0) with slope -gl and (s, e)
-        let next = match local.eval(q, false) {
+        let next = match ev {
             Some((e, _)) => {
                 let den = 2.0 * (e - e0 + gl * s);
                 if den > 0.0 { gl * s * s / den } else { 0.5 * s }
@@ -246,7 +268,7 @@ fn global_sweeps(
     let n = sp.len();
     let fans = Fans::build(n, faces, alive);
     let classes = colour_classes(active, &fans, n);
-    let mk = || Local { q: Vec::with_capacity(16), d: Vec::with_capacity(16), w: Vec::with_capacity(16) };
+    let mk = Local::new;
     let mut newpos: Vec<DVec3> = Vec::new();
     for _ in 0..sweeps {
         for class in &classes {
@@ -392,7 +414,7 @@ pub(crate) fn embed(
     let mut active = verts.clone();
     let mut next_level = 16.0f64;
     let mut opp: Vec<[u32; 2]> = Vec::with_capacity(32);
-    let mut local = Local { q: Vec::new(), d: Vec::new(), w: Vec::new() };
+    let mut local = Local::new();
     for c in h.collapses.iter().rev() {
         let (v, u) = (c.v, c.u);
         opp.clear();
@@ -440,4 +462,23 @@ pub(crate) fn embed(
     }
     global_sweeps(params.final_sweeps, &active, &faces, &alive, &mut sp, mp);
     Ok(sp)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stretch_gradient_matches_finite_differences() {
+        let (q2, q3) = (DVec2::new(1.0, 0.1), DVec2::new(-0.2, 0.9));
+        let (p2, p3) = (DVec3::new(1.0, 0.2, 0.1), DVec3::new(0.1, 1.3, -0.2));
+        let q = DVec2::new(0.05, -0.03);
+        let f = |q1: DVec2| face_stretch(q1, q2, q3, p2, p3, 0.7).unwrap();
+        let g = f(q).1;
+        let h = 1e-6;
+        let gx = (f(q + DVec2::new(h, 0.0)).0 - f(q - DVec2::new(h, 0.0)).0) / (2.0 * h);
+        let gy = (f(q + DVec2::new(0.0, h)).0 - f(q - DVec2::new(0.0, h)).0) / (2.0 * h);
+        assert!((g.x - gx).abs() < 1e-5 * (1.0 + gx.abs()), "{} vs {}", g.x, gx);
+        assert!((g.y - gy).abs() < 1e-5 * (1.0 + gy.abs()), "{} vs {}", g.y, gy);
+    }
 }

@@ -46,7 +46,7 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
         )));
     }
     let h = simplify::simplify(&mesh.positions, &mesh.faces).map_err(Error::Parameterization)?;
-    let points = embed::embed(&mesh.positions, &mesh.faces, &h, embed::Params::default())
+    let points = embed::embed(&mesh.positions, &mesh.faces, &h, params_from_env())
         .map_err(Error::Parameterization)?;
     let flips = count_flips(&points, &mesh.faces);
     if flips != 0 {
@@ -71,6 +71,22 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
     }
     let distortion = distortion(mesh, &areas);
     Ok(SphereMap { points, flips, distortion })
+}
+
+fn params_from_env() -> embed::Params {
+    let mut p = embed::Params::default();
+    if let Ok(s) = std::env::var("SHRINKWRAP_SPHERE_PARAMS") {
+        let v: Vec<f64> = s.split(',').filter_map(|x| x.parse().ok()).collect();
+        if v.len() == 4 {
+            p = embed::Params {
+                level_sweeps: v[0] as usize,
+                growth: v[1],
+                final_sweeps: v[2] as usize,
+                insert_iters: v[3] as usize,
+            };
+        }
+    }
+    p
 }
 
 /// Signed area (solid angle) of each spherical triangle (Van Oosterom & Strackee).
