@@ -34,11 +34,17 @@ fn check(name: &str, mesh: &TriMesh) -> f64 {
     assert_eq!(map.flips, 0, "{name}: flips");
     assert_eq!(count_flips(p, &mesh.faces), 0, "{name}: recount flips");
     for (v, x) in p.iter().enumerate() {
-        assert!((x.length() - 1.0).abs() < 1e-9, "{name}: point {v} not unit: {x:?}");
+        assert!(
+            (x.length() - 1.0).abs() < 1e-9,
+            "{name}: point {v} not unit: {x:?}"
+        );
     }
     let total: f64 = spherical_areas(p, &mesh.faces).iter().sum();
     let four_pi = 4.0 * std::f64::consts::PI;
-    assert!((total - four_pi).abs() < 1e-6, "{name}: area sum {total} != 4 pi");
+    assert!(
+        (total - four_pi).abs() < 1e-6,
+        "{name}: area sum {total} != 4 pi"
+    );
     // each vertex's ring winds exactly once around it
     let mut wind2 = vec![0.0f64; p.len()];
     for &[a, b, c] in &mesh.faces {
@@ -174,7 +180,14 @@ fn tetrahedron_and_octahedron() {
     assert!(tet.signed_volume() > 0.0);
     check("tetrahedron", &tet);
     let oct = TriMesh::new(
-        vec![DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z],
+        vec![
+            DVec3::X,
+            -DVec3::X,
+            DVec3::Y,
+            -DVec3::Y,
+            DVec3::Z,
+            -DVec3::Z,
+        ],
         vec![
             [0, 2, 4],
             [2, 1, 4],
@@ -247,7 +260,10 @@ fn mesh_dir() -> Option<PathBuf> {
     if d.is_dir() {
         Some(d)
     } else {
-        eprintln!("mesh folder {} absent: skipping the real-mesh tests", d.display());
+        eprintln!(
+            "mesh folder {} absent: skipping the real-mesh tests",
+            d.display()
+        );
         None
     }
 }
@@ -302,7 +318,11 @@ fn read_off(text: &str) -> TriMesh {
 /// Binary little-endian PLY with float vertex properties and either a `face` list (uchar/int)
 /// or a `tristrips` list (int/int, -1 between strips).
 fn read_ply(bytes: &[u8]) -> TriMesh {
-    let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let end = bytes
+        .windows(11)
+        .position(|w| w == b"end_header\n")
+        .unwrap()
+        + 11;
     let header = std::str::from_utf8(&bytes[..end]).unwrap();
     let mut nv = 0;
     let mut nprops = 0;
@@ -330,7 +350,11 @@ fn read_ply(bytes: &[u8]) -> TriMesh {
     let mut o = end;
     let mut pos = Vec::with_capacity(nv);
     for _ in 0..nv {
-        pos.push(DVec3::new(f32_at(o) as f64, f32_at(o + 4) as f64, f32_at(o + 8) as f64));
+        pos.push(DVec3::new(
+            f32_at(o) as f64,
+            f32_at(o + 4) as f64,
+            f32_at(o + 8) as f64,
+        ));
         o += 4 * nprops;
     }
     let mut faces = Vec::new();

@@ -27,6 +27,9 @@ pub(crate) struct Fan<'a> {
     pub opp: &'a [[u32; 2]],
 }
 
+/// Level size from which the number of sweeps per level decreases (as 1/sqrt(size)).
+const TAPER_FROM: f64 = 20000.0;
+
 /// Parameters of the relaxation.
 #[derive(Clone, Copy)]
 pub(crate) struct Params {
@@ -41,20 +44,34 @@ pub(crate) struct Params {
 
 impl Default for Params {
     fn default() -> Self {
-        Self { level_sweeps: 3, growth: 1.5, final_sweeps: 8, insert_iters: 4 }
+        Self {
+            level_sweeps: 20,
+            growth: 1.5,
+            final_sweeps: 8,
+            insert_iters: 4,
+        }
     }
 }
 
 #[inline]
 fn fan_valid(x: DVec3, fan: &Fan, sp: &[DVec3]) -> bool {
-    fan.opp.iter().all(|&[b, c]| positive(x, sp[b as usize], sp[c as usize]))
+    fan.opp
+        .iter()
+        .all(|&[b, c]| positive(x, sp[b as usize], sp[c as usize]))
 }
 
 /// L2 stretch (Sander et al. 2001) of one face, times its surface area `w`, with the
 /// parameter triangle (q1, q2, q3) in the plane and the surface triangle (0, p2, p3); and its
 /// gradient with respect to q1. None when the parameter triangle is not counter-clockwise.
 #[inline]
-fn face_stretch(q1: DVec2, q2: DVec2, q3: DVec2, p2: DVec3, p3: DVec3, w: f64) -> Option<(f64, DVec2)> {
+fn face_stretch(
+    q1: DVec2,
+    q2: DVec2,
+    q3: DVec2,
+    p2: DVec3,
+    p3: DVec3,
+    w: f64,
+) -> Option<(f64, DVec2)> {
     let (s1, t1) = (q1.x, q1.y);
     let (s2, t2, s3, t3) = (q2.x, q2.y, q3.x, q3.y);
     let dd = (s2 - s1) * (t3 - t1) - (s3 - s1) * (t2 - t1);
@@ -86,7 +103,11 @@ pub(crate) struct Local {
 
 impl Local {
     pub(crate) fn new() -> Self {
-        Self { y: Vec::with_capacity(16), d: Vec::with_capacity(16), w: Vec::with_capacity(16) }
+        Self {
+            y: Vec::with_capacity(16),
+            d: Vec::with_capacity(16),
+            w: Vec::with_capacity(16),
+        }
     }
 
     /// Stretch energy of the fan with the free vertex at the unit point x, each face's
@@ -133,7 +154,9 @@ fn umbrella_move(x: DVec3, fan: &Fan, sp: &[DVec3]) -> DVec3 {
     for &[b, _] in fan.opp {
         c += sp[b as usize];
     }
-    let Some(target) = c.try_normalize() else { return x };
+    let Some(target) = c.try_normalize() else {
+        return x;
+    };
     let mut t = 1.0;
     for _ in 0..12 {
         let cand = (x + t * (target - x)).normalize();
@@ -227,7 +250,9 @@ impl Fans {
     }
     #[inline]
     fn fan(&self, v: usize) -> Fan<'_> {
-        Fan { opp: &self.opp[self.offsets[v] as usize..self.offsets[v + 1] as usize] }
+        Fan {
+            opp: &self.opp[self.offsets[v] as usize..self.offsets[v + 1] as usize],
+        }
     }
 }
 
@@ -282,7 +307,9 @@ fn global_sweeps(
                 let spr: &[DVec3] = sp;
                 class
                     .par_iter()
-                    .map_init(mk, |local, &v| relax_vertex(v as usize, &fans.fan(v as usize), spr, mp, local))
+                    .map_init(mk, |local, &v| {
+                        relax_vertex(v as usize, &fans.fan(v as usize), spr, mp, local)
+                    })
                     .collect_into_vec(&mut newpos);
                 for (&v, &p) in class.iter().zip(&newpos) {
                     sp[v as usize] = p;
@@ -387,7 +414,10 @@ pub(crate) fn embed(
         }
     }
     if verts.len() != 4 {
-        return Err(format!("base mesh has {} vertices instead of 4", verts.len()));
+        return Err(format!(
+            "base mesh has {} vertices instead of 4",
+            verts.len()
+        ));
     }
     let s = 1.0 / 3f64.sqrt();
     let tet = [
@@ -426,7 +456,10 @@ pub(crate) fn embed(
                 }
             }
         }
-        for &f in h.changed[c.start as usize..c.end as usize].iter().chain(&c.removed) {
+        for &f in h.changed[c.start as usize..c.end as usize]
+            .iter()
+            .chain(&c.removed)
+        {
             alive[f as usize] = true;
             let [a, b, cc] = faces[f as usize];
             let o = if a == v {
@@ -450,7 +483,12 @@ pub(crate) fn embed(
         }
         active.push(v);
         if active.len() as f64 >= next_level && active.len() < n {
-            global_sweeps(params.level_sweeps, &active, &faces, &alive, &mut sp, mp);
+            // the coarse levels set the layout of protrusions: relax them hard; taper the
+            // sweeps at the large levels where one sweep costs most
+            let taper = (TAPER_FROM / active.len() as f64).sqrt().min(1.0);
+            let sweeps = ((params.level_sweeps as f64 * taper).round() as usize)
+                .max(params.level_sweeps.min(6));
+            global_sweeps(sweeps, &active, &faces, &alive, &mut sp, mp);
             next_level = active.len() as f64 * params.growth;
         }
     }
@@ -478,7 +516,17 @@ mod tests {
         let h = 1e-6;
         let gx = (f(q + DVec2::new(h, 0.0)).0 - f(q - DVec2::new(h, 0.0)).0) / (2.0 * h);
         let gy = (f(q + DVec2::new(0.0, h)).0 - f(q - DVec2::new(0.0, h)).0) / (2.0 * h);
-        assert!((g.x - gx).abs() < 1e-5 * (1.0 + gx.abs()), "{} vs {}", g.x, gx);
-        assert!((g.y - gy).abs() < 1e-5 * (1.0 + gy.abs()), "{} vs {}", g.y, gy);
+        assert!(
+            (g.x - gx).abs() < 1e-5 * (1.0 + gx.abs()),
+            "{} vs {}",
+            g.x,
+            gx
+        );
+        assert!(
+            (g.y - gy).abs() < 1e-5 * (1.0 + gy.abs()),
+            "{} vs {}",
+            g.y,
+            gy
+        );
     }
 }

@@ -55,7 +55,10 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
             mesh.faces.len()
         )));
     }
-    if let Some(v) = points.iter().position(|p| !p.is_finite() || (p.length() - 1.0).abs() > 1e-9) {
+    if let Some(v) = points
+        .iter()
+        .position(|p| !p.is_finite() || (p.length() - 1.0).abs() > 1e-9)
+    {
         return Err(Error::Parameterization(format!(
             "sphere point of vertex {v} is not a unit vector ({:?})",
             points[v]
@@ -70,7 +73,11 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
         )));
     }
     let distortion = distortion(mesh, &areas);
-    Ok(SphereMap { points, flips, distortion })
+    Ok(SphereMap {
+        points,
+        flips,
+        distortion,
+    })
 }
 
 fn params_from_env() -> embed::Params {

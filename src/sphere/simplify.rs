@@ -156,7 +156,13 @@ impl State<'_> {
         }
         debug_assert_eq!(k, 2);
         self.alive_v[v as usize] = false;
-        h.collapses.push(Collapse { v, u, removed, start, end: h.changed.len() as u32 });
+        h.collapses.push(Collapse {
+            v,
+            u,
+            removed,
+            start,
+            end: h.changed.len() as u32,
+        });
     }
 }
 
@@ -269,7 +275,10 @@ pub(crate) fn simplify(pos: &[DVec3], faces: &[[u32; 3]]) -> Result<Hierarchy, S
         }
     }
     if base.len() != 4 {
-        return Err(format!("simplification ended with {} faces instead of 4", base.len()));
+        return Err(format!(
+            "simplification ended with {} faces instead of 4",
+            base.len()
+        ));
     }
     h.base_faces = [base[0], base[1], base[2], base[3]];
     h.faces = st.faces;
