@@ -251,6 +251,41 @@ fn cube() {
     check("cube 12x12", &subdivided_cube(12));
 }
 
+/// A bipyramid over a regular n-gon: two vertices of valence n.
+fn bipyramid(n: usize, height: f64) -> TriMesh {
+    let mut pos = vec![DVec3::Z * height, -DVec3::Z * height];
+    let mut faces = Vec::new();
+    for i in 0..n {
+        let a = std::f64::consts::TAU * i as f64 / n as f64;
+        pos.push(DVec3::new(a.cos(), a.sin(), 0.0));
+        let (b, c) = (2 + i as u32, 2 + ((i + 1) % n) as u32);
+        faces.push([0, b, c]);
+        faces.push([1, c, b]);
+    }
+    TriMesh::new(pos, faces)
+}
+
+#[test]
+fn high_valence_bipyramids() {
+    check("bipyramid(200)", &bipyramid(200, 1.0));
+    check("flat bipyramid(64)", &bipyramid(64, 0.01));
+    check("needle bipyramid(64)", &bipyramid(64, 50.0));
+}
+
+#[test]
+fn noisy_sphere() {
+    let mut m = icosphere(4);
+    let mut state = 12345u64;
+    for p in &mut m.positions {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let r = (state >> 11) as f64 / (1u64 << 53) as f64;
+        *p *= 1.0 + 0.3 * r;
+    }
+    check("noisy icosphere", &m);
+}
+
 // ---- real meshes -------------------------------------------------------------------------
 
 fn mesh_dir() -> Option<PathBuf> {

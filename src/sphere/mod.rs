@@ -45,9 +45,20 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
             mesh.faces.len()
         )));
     }
+    let trace = std::env::var_os("SHRINKWRAP_SPHERE_TRACE").is_some();
+    let t0 = std::time::Instant::now();
     let h = simplify::simplify(&mesh.positions, &mesh.faces).map_err(Error::Parameterization)?;
+    let t1 = std::time::Instant::now();
     let points = embed::embed(&mesh.positions, &mesh.faces, &h, params_from_env())
         .map_err(Error::Parameterization)?;
+    if trace {
+        eprintln!(
+            "sphere: simplify {:.3} s ({} collapses), embed {:.3} s",
+            (t1 - t0).as_secs_f64(),
+            h.collapses.len(),
+            t1.elapsed().as_secs_f64()
+        );
+    }
     let flips = count_flips(&points, &mesh.faces);
     if flips != 0 {
         return Err(Error::Parameterization(format!(
