@@ -486,3 +486,11 @@ fn real_scorpion() {
 fn real_igea() {
     real("igea.ply");
 }
+
+#[test]
+fn deterministic() {
+    let m = icosphere(3);
+    let a = parameterize(&m).unwrap().points;
+    let b = parameterize(&m).unwrap().points;
+    assert_eq!(a, b);
+}

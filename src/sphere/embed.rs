@@ -7,10 +7,14 @@ use super::simplify::Hierarchy;
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
 
-/// Orientation of a spherical triangle about the centre; the same predicate as `count_flips`.
+/// Orientation of a spherical triangle about the centre: the predicate of `count_flips`, with
+/// a relative margin far above its rounding error, so that the test passes for every rotation
+/// of the corners (`count_flips` sees the faces in their stored corner order).
 #[inline]
 pub(crate) fn positive(a: DVec3, b: DVec3, c: DVec3) -> bool {
-    (b - a).cross(c - a).dot(a + b + c) > 0.0
+    let (ab, ac) = (b - a, c - a);
+    let val = ab.cross(ac).dot(a + b + c);
+    val > 0.0 && val * val > 1e-20 * ab.length_squared() * ac.length_squared()
 }
 
 /// Tangent frame (e1, e2) at unit x with e1 x e2 = x.
@@ -75,7 +79,7 @@ fn face_stretch(
     let (s1, t1) = (q1.x, q1.y);
     let (s2, t2, s3, t3) = (q2.x, q2.y, q3.x, q3.y);
     let dd = (s2 - s1) * (t3 - t1) - (s3 - s1) * (t2 - t1);
-    if !(dd > 0.0) {
+    if dd.is_nan() || dd <= 0.0 {
         return None;
     }
     let ns = p2 * (t3 - t1) + p3 * (t1 - t2);
@@ -123,7 +127,7 @@ impl Local {
             let [y, z] = self.y[i];
             let m = x + y + z;
             let ml = m.length();
-            if !(ml > 1e-9) {
+            if ml.is_nan() || ml <= 1e-9 {
                 return None;
             }
             let nrm = m / ml;
@@ -190,7 +194,7 @@ fn relax_vertex(v: usize, fan: &Fan, sp: &[DVec3], mp: &[DVec3], local: &mut Loc
         return umbrella_move(x, fan, sp);
     };
     let gl = g.length();
-    if !(gl > 0.0) || !gl.is_finite() {
+    if gl <= 0.0 || !gl.is_finite() {
         return x;
     }
     let dir = -g / gl;
