@@ -494,3 +494,29 @@ fn deterministic() {
     let b = parameterize(&m).unwrap().points;
     assert_eq!(a, b);
 }
+
+#[test]
+fn extreme_shapes() {
+    let mut m = icosphere(4);
+    for p in &mut m.positions {
+        p.z *= 1000.0;
+    }
+    check("ellipsoid 1:1:1000", &m);
+    let mut m = icosphere(4);
+    for p in &mut m.positions {
+        p.x *= 1e-3;
+    }
+    check("disc 1e-3:1:1", &m);
+    let mut m = icosphere(5);
+    let t0 = 0.2f64;
+    for p in &mut m.positions {
+        let theta = p.z.clamp(-1.0, 1.0).acos();
+        if theta < t0 {
+            let s = theta / t0;
+            let xy = DVec3::new(p.x, p.y, 0.0).normalize_or_zero();
+            let radial = t0.sin() * s * (0.002 + 0.998 * s.powi(12));
+            *p = xy * radial + DVec3::Z * (t0.cos() + 30.0 * (1.0 - s));
+        }
+    }
+    check("needle finger", &m);
+}
