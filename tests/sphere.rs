@@ -520,3 +520,24 @@ fn extreme_shapes() {
     }
     check("needle finger", &m);
 }
+
+/// One midpoint 1-to-4 split of igea: about 1.07 M faces (run with `--ignored`).
+#[test]
+#[ignore]
+fn real_igea_subdivided() {
+    let Some(m) = load("igea.ply") else { return };
+    let mut pos = m.positions.clone();
+    let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut faces = Vec::with_capacity(m.faces.len() * 4);
+    for &[a, b, c] in &m.faces {
+        let mut e = |x: u32, y: u32| {
+            *mid.entry((x.min(y), x.max(y))).or_insert_with(|| {
+                pos.push((pos[x as usize] + pos[y as usize]) * 0.5);
+                (pos.len() - 1) as u32
+            })
+        };
+        let (ab, bc, ca) = (e(a, b), e(b, c), e(c, a));
+        faces.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+    }
+    check("igea x4", &TriMesh::new(pos, faces));
+}
