@@ -17,6 +17,7 @@ pub mod shapes;
 pub mod error;
 pub mod kernels;
 pub mod mesh;
+pub mod remesh;
 
 pub mod metrics;
 pub mod sphere;
@@ -26,3 +27,4 @@ pub mod wrap;
 pub use error::{Error, Result};
 pub use mesh::TriMesh;
 
+pub use remesh::{Options, Remeshed, Summary, remesh};
