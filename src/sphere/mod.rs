@@ -91,6 +91,8 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
     })
 }
 
+/// Tuning hook for experiments: `SHRINKWRAP_SPHERE_PARAMS=level_sweeps,growth,final_sweeps,insert_iters`
+/// (default 20,1.5,8,4). `SHRINKWRAP_SPHERE_TRACE=1` prints the stage timings.
 fn params_from_env() -> embed::Params {
     let mut p = embed::Params::default();
     if let Ok(s) = std::env::var("SHRINKWRAP_SPHERE_PARAMS") {
