@@ -112,12 +112,16 @@ pub fn remesh(mesh: TriMesh, opts: &Options, kernels: &dyn Kernels, progress: Pr
 
     let t = Instant::now();
     progress("base mesh", 0, 1);
-    let base = base::build(&mesh, &map.points, &opts.base);
+    let surfaces = Surfaces::new(&mesh, &map.points);
+    let base = base::build(&mesh, &map.points, &opts.base, &|pts| surfaces.evaluate(kernels, pts));
     timings.base_mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let surfaces = Surfaces::new(&mesh, &map.points);
-    let hierarchy = wrap::wrap(kernels, &surfaces, &base, &opts.wrap, progress)?;
+    let mut wo = opts.wrap.clone();
+    if let Ok(v) = std::env::var("SW_SWITCH") { wo.switch_fraction = v.parse().unwrap(); }
+    if let Ok(v) = std::env::var("SW_SURF") { wo.surface_steps = v.parse().unwrap(); }
+    if let Ok(v) = std::env::var("SW_SPH") { wo.sphere_steps = v.parse().unwrap(); }
+    let hierarchy = wrap::wrap(kernels, &surfaces, &base, &wo, progress)?;
     timings.shrink_wrap = t.elapsed().as_secs_f64();
 
     let t = Instant::now();

@@ -41,16 +41,13 @@ pub struct WrapOptions {
     pub sphere_steps: u32,
     /// Relaxation steps per level on the surface. Default 16.
     pub surface_steps: u32,
-    /// Fraction of consistent edge projections needed to move to the surface. Default 0.98.
+    /// Fraction of consistent edge projections needed to move to the surface. Default 0.95.
     pub switch_fraction: f64,
-    /// Largest distance, in edge lengths, between P's and F's midpoint for a consistent
-    /// projection. Default 0.35.
-    pub switch_tolerance: f64,
 }
 
 impl Default for WrapOptions {
     fn default() -> Self {
-        Self { levels: 5, sphere_steps: 24, surface_steps: 16, switch_fraction: 0.98, switch_tolerance: 0.35 }
+        Self { levels: 5, sphere_steps: 24, surface_steps: 16, switch_fraction: 0.95 }
     }
 }
 
@@ -100,6 +97,8 @@ pub struct Surfaces {
     pub surface_bvh: MeshBvh,
     /// BVH over M' (for `sphere_eval`).
     pub sphere_bvh: MeshBvh,
+    /// Area-weighted vertex normals of M, interpolated to give M's normal at any point.
+    pub normals: Vec<Vec4>,
 }
 
 impl Surfaces {
@@ -110,7 +109,28 @@ impl Surfaces {
             || MeshBvh::new(surface.clone(), &mesh.faces),
             || MeshBvh::new(sphere4, &mesh.faces),
         );
-        Self { surface, surface_bvh, sphere_bvh }
+        let normals = mesh.vertex_normals().iter().map(|n| [n.x as f32, n.y as f32, n.z as f32, 0.0]).collect();
+        Self { surface, surface_bvh, sphere_bvh, normals }
+    }
+
+    /// F at points of the sphere, as positions on M (f64, for the base mesh stage).
+    pub fn evaluate(&self, kernels: &dyn Kernels, pts: &[DVec3]) -> Vec<DVec3> {
+        let q: Vec<Vec4> = pts.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0]).collect();
+        kernels
+            .sphere_eval(&q, &self.sphere_bvh, &self.surface)
+            .iter()
+            .map(|r| DVec3::new(r.pos[0] as f64, r.pos[1] as f64, r.pos[2] as f64))
+            .collect()
+    }
+
+    /// M's (interpolated, unit) normal at a point on M.
+    #[inline]
+    pub fn normal_at(&self, p: &SurfacePoint) -> Vec3 {
+        let f = self.surface_bvh.faces[p.face as usize];
+        let n = &self.normals;
+        let (u, v) = (p.uv[0], p.uv[1]);
+        let q = v3(n[f[0] as usize]) * (1.0 - u - v) + v3(n[f[1] as usize]) * u + v3(n[f[2] as usize]) * v;
+        q.normalize_or_zero()
     }
 
     /// The sphere pre-image of a point on M: the same barycentric coordinates on M'.
@@ -141,6 +161,8 @@ fn pos(p: &SurfacePoint) -> Vec3 {
 struct Level {
     faces: Vec<[u32; 3]>,
     topo: Topology,
+    /// For each ring slot, the opposite edge of one incident face (see `relax`).
+    fan: Vec<[u32; 2]>,
     points: Vec<SurfacePoint>,
     pre: Vec<Vec4>,
 }
@@ -148,7 +170,8 @@ struct Level {
 impl Level {
     fn new(faces: Vec<[u32; 3]>, points: Vec<SurfacePoint>, pre: Vec<Vec4>) -> Self {
         let topo = Topology::new(points.len(), &faces);
-        Self { faces, topo, points, pre }
+        let fan = topo.fan(&faces);
+        Self { faces, topo, fan, points, pre }
     }
 
     fn positions(&self) -> Vec<Vec4> {
@@ -195,6 +218,9 @@ pub fn wrap(
         });
     }
     let mut level = Level::new(base.faces.clone(), points, pre);
+    if let Ok(v) = std::env::var("SW_OPT0") {
+        optimize_sphere(kernels, surfaces, &mut level, v.parse().unwrap());
+    }
     let mut param = BaseParam::base(level.points.len(), &level.faces);
     let mut domain = Domain::Sphere;
     let mut levels = vec![level.mesh()];
@@ -212,7 +238,7 @@ pub fn wrap(
     for k in 1..=opts.levels {
         let t = Instant::now();
         let split = subdivide::split(level.points.len(), &level.faces);
-        let (mid, consistent_fraction, split_fallbacks) = place_midpoints(kernels, surfaces, &level, &split.edges, opts);
+        let (mid, consistent_fraction, split_fallbacks) = place_midpoints(kernels, surfaces, &level, &split.edges);
         if domain == Domain::Sphere && consistent_fraction >= opts.switch_fraction {
             domain = Domain::Surface;
         }
@@ -231,7 +257,13 @@ pub fn wrap(
         points.extend(chosen);
         level = Level::new(split.faces, points, pre);
         let relax_fallbacks = match domain {
-            Domain::Sphere => relax_sphere(kernels, surfaces, &mut level, opts.sphere_steps),
+            Domain::Sphere => {
+                let r = relax_sphere(kernels, surfaces, &mut level, opts.sphere_steps);
+                let sweeps: u32 = std::env::var("SW_OPT").map(|v| v.parse().unwrap()).unwrap_or(0);
+                let sweeps = if std::env::var_os("SW_LAST").is_some() && k < opts.levels { 0 } else { sweeps };
+                optimize_sphere(kernels, surfaces, &mut level, sweeps);
+                r
+            }
             Domain::Surface => relax_surface(kernels, surfaces, &mut level, opts.surface_steps),
         };
         levels.push(level.mesh());
@@ -250,54 +282,56 @@ pub fn wrap(
     Ok(Hierarchy { levels, param, stats })
 }
 
-/// For each edge: F's midpoint, P's midpoint if consistent, and the fraction of consistent
-/// edges and the count of inconsistent ones.
+/// For each edge: F's midpoint, and P's midpoint if it is consistent; with the fraction of
+/// consistent edges and the count of inconsistent ones.
+///
+/// P's midpoint projects the chord midpoint along M's mean normal at the two endpoints. It is
+/// consistent when the endpoints' normals on M agree (dot > 0, the edge does not span a fold),
+/// the ray hits a front-facing face within half an edge length, and the hit lies in the lens
+/// of the edge (no farther than the edge length from either endpoint): otherwise S(i) is still
+/// too far from M here for P to be trusted.
 fn place_midpoints(
     kernels: &dyn Kernels,
     surfaces: &Surfaces,
     level: &Level,
     edges: &[[u32; 2]],
-    opts: &WrapOptions,
 ) -> (Vec<(SurfacePoint, Option<SurfacePoint>)>, f64, usize) {
     let queries: Vec<Vec4> = edges
         .par_iter()
         .map(|&[a, b]| v4((v3(level.pre[a as usize]) + v3(level.pre[b as usize])).normalize()))
         .collect();
     let by_f = kernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface);
-    let normals = level.normals();
+    let normals: Vec<Vec3> = level.points.par_iter().map(|p| surfaces.normal_at(p)).collect();
     let rays: Vec<ProjectRay> = edges
         .par_iter()
         .map(|&[a, b]| {
             let (pa, pb) = (pos(&level.points[a as usize]), pos(&level.points[b as usize]));
             let m = (pa + pb) * 0.5;
-            let n = (v3(normals[a as usize]) + v3(normals[b as usize])).normalize_or_zero();
+            let n = (normals[a as usize] + normals[b as usize]).normalize_or_zero();
             let len = (pb - pa).length();
             ProjectRay { origin: [m.x, m.y, m.z, 0.5 * len], dir: v4(n) }
         })
         .collect();
     let by_p = kernels.project(&rays, &surfaces.surface_bvh);
-    let tol = opts.switch_tolerance as f32;
     let out: Vec<(SurfacePoint, Option<SurfacePoint>)> = edges
         .par_iter()
         .enumerate()
         .map(|(e, &[a, b])| {
-            let f = by_f[e];
-            let p = by_p[e];
-            let len = (pos(&level.points[a as usize]) - pos(&level.points[b as usize])).length();
-            let ok = p.hit == 1 && f.hit == 1 && (pos(&p) - pos(&f)).length() <= tol * len;
-            let f = if f.hit == 1 { f } else { fallback_midpoint(level, a, b) };
+            let (f, p) = (by_f[e], by_p[e]);
+            let (pa, pb) = (pos(&level.points[a as usize]), pos(&level.points[b as usize]));
+            let len = (pb - pa).length();
+            let h = pos(&p);
+            let ok = p.hit == 1
+                && normals[a as usize].dot(normals[b as usize]) > 0.0
+                && (h - pa).length() <= len
+                && (h - pb).length() <= len;
+            let f = if f.hit == 1 { f } else { level.points[a as usize] };
             (f, ok.then_some(p))
         })
         .collect();
     let good = out.iter().filter(|m| m.1.is_some()).count();
     let frac = if edges.is_empty() { 1.0 } else { good as f64 / edges.len() as f64 };
     (out, frac, edges.len() - good)
-}
-
-/// If even F fails (it cannot on a valid sphere map, but rounding is rounding), take the
-/// nearer endpoint's surface point.
-fn fallback_midpoint(level: &Level, a: u32, _b: u32) -> SurfacePoint {
-    level.points[a as usize]
 }
 
 /// Faces whose orientation on the sphere is reversed, as a list of face indices.
@@ -314,52 +348,69 @@ fn flipped_on_sphere(level: &Level, pre: &[Vec4]) -> Vec<usize> {
         .collect()
 }
 
+/// One sphere-domain umbrella step of the pre-images (weights measured on M), evaluated by F.
+/// Returns the moved pre-images and their points on M (`hit == 0` where F failed).
+fn sphere_step(
+    kernels: &dyn Kernels,
+    surfaces: &Surfaces,
+    level: &Level,
+    density: &[f32],
+    alpha: f32,
+) -> (Vec<Vec4>, Vec<SurfacePoint>) {
+    let n = level.points.len();
+    let mut moved = Vec::new();
+    let params = RelaxParams { vertex_count: n as u32, mode: MODE_SPHERE, alpha, shape: 0.0 };
+    let positions = level.positions();
+    let normals = level.normals();
+    kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &level.fan, &positions, &level.pre, density, &normals, &mut moved);
+    let mut evaluated = kernels.sphere_eval(&moved, &surfaces.sphere_bvh, &surfaces.surface);
+    for f in flipped_on_sphere(level, &moved) {
+        for &v in &level.faces[f] {
+            evaluated[v as usize].hit = 0;
+        }
+    }
+    (moved, evaluated)
+}
+
 /// Sphere-domain relaxation (Sect. 7): umbrella steps on the pre-images with weights measured
 /// on M, then p = F(p'). Returns the number of rejected moves.
 fn relax_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, steps: u32) -> usize {
-    let n = level.points.len();
     let mut density = Vec::new();
-    let mut moved = Vec::new();
     let mut rejected = 0;
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         kernels.density(&level.topo.ring_offsets, &level.topo.ring, &level.positions(), &mut density);
-        let params = RelaxParams { vertex_count: n as u32, mode: MODE_SPHERE, alpha, _pad: 0 };
-        kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &level.pre, &density, &[], &mut moved);
-        let mut keep = vec![false; n];
-        for f in flipped_on_sphere(level, &moved) {
-            for &v in &level.faces[f] {
-                keep[v as usize] = true;
-            }
-        }
-        let evaluated = kernels.sphere_eval(&moved, &surfaces.sphere_bvh, &surfaces.surface);
-        for v in 0..n {
-            if keep[v] || evaluated[v].hit == 0 {
+        let (moved, evaluated) = sphere_step(kernels, surfaces, level, &density, alpha);
+        for v in 0..level.points.len() {
+            if evaluated[v].hit == 0 {
                 rejected += 1;
-                continue;
+            } else {
+                level.pre[v] = moved[v];
+                level.points[v] = evaluated[v];
             }
-            level.pre[v] = moved[v];
-            level.points[v] = evaluated[v];
         }
     }
     rejected
 }
 
-/// Surface relaxation (Sect. 4): tangential umbrella steps on M, then P along the vertex
-/// normals. Moves that miss, jump or fold a face are rejected. Returns their number.
+/// Surface relaxation (Sect. 4): umbrella steps in M's tangent plane at each vertex, then P
+/// along M's normal there. A vertex whose projection misses or jumps takes the sphere-domain
+/// step instead; a move that would turn a face of S against M is undone. Returns the number of
+/// vertices that fell back (to the sphere step, or to staying put).
 fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, steps: u32) -> usize {
     let n = level.points.len();
     let mut density = Vec::new();
     let mut moved = Vec::new();
-    let mut rejected = 0;
+    let mut fell_back = 0;
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         let positions = level.positions();
-        let normals = level.normals();
+        let normals: Vec<Vec4> = level.points.par_iter().map(|p| v4(surfaces.normal_at(p))).collect();
+        let own_normals = level.normals();
         kernels.density(&level.topo.ring_offsets, &level.topo.ring, &positions, &mut density);
-        let params = RelaxParams { vertex_count: n as u32, mode: MODE_SURFACE, alpha, _pad: 0 };
-        kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &positions, &density, &normals, &mut moved);
-        // A relaxed vertex may move at most about half its average edge length along the normal.
+        let params = RelaxParams { vertex_count: n as u32, mode: MODE_SURFACE, alpha, shape: std::env::var("SW_SHAPE").map(|v| v.parse().unwrap()).unwrap_or(0.0) };
+        kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &level.fan, &positions, &level.pre, &density, &own_normals, &mut moved);
+        // A relaxed vertex may move at most half its average edge length along the normal.
         let rays: Vec<ProjectRay> = (0..n)
             .into_par_iter()
             .map(|v| {
@@ -368,46 +419,205 @@ fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, 
             })
             .collect();
         let hits = kernels.project(&rays, &surfaces.surface_bvh);
-        let mut candidate: Vec<SurfacePoint> =
-            (0..n).map(|v| if hits[v].hit == 1 { hits[v] } else { level.points[v] }).collect();
-        let mut rejected_now: Vec<bool> = (0..n).map(|v| hits[v].hit == 0).collect();
-        // Reject moves that turn a face over (its normal against the old one).
+        let missed: Vec<usize> = (0..n).filter(|&v| hits[v].hit == 0).collect();
+        let mut candidate: Vec<SurfacePoint> = hits;
+        let mut stayed = vec![false; n];
+        if !missed.is_empty() {
+            let (_, by_sphere) = sphere_step(kernels, surfaces, level, &density, alpha);
+            for &v in &missed {
+                candidate[v] = if by_sphere[v].hit == 1 { by_sphere[v] } else { level.points[v] };
+                stayed[v] = by_sphere[v].hit == 0;
+            }
+        }
+        // Undo moves that turn a face of S against M (a fold), unless it was folded before.
         for _ in 0..4 {
-            let bad = folded_faces(&level.faces, &level.points, &candidate);
+            let bad = new_folds(surfaces, &level.faces, &level.points, &candidate);
             if bad.is_empty() {
                 break;
             }
             for f in bad {
                 for &v in &level.faces[f] {
                     candidate[v as usize] = level.points[v as usize];
-                    rejected_now[v as usize] = true;
+                    stayed[v as usize] = true;
                 }
             }
         }
-        rejected += rejected_now.iter().filter(|&&r| r).count();
+        if std::env::var_os("SW_DEBUG").is_some() && (step == 0 || step + 1 == steps) {
+            eprintln!("surface step {step}: n {n} missed {} stayed {}", missed.len(), stayed.iter().filter(|&&s| s).count());
+        }
+        fell_back += missed.len() + stayed.iter().filter(|&&s| s).count();
         for v in 0..n {
-            if !rejected_now[v] {
+            if !stayed[v] {
                 level.pre[v] = surfaces.pre_image(&candidate[v]);
             }
         }
         level.points = candidate;
     }
-    rejected
+    fell_back
 }
 
-/// Faces whose normal after the move points against their normal before it (or vanishes).
-fn folded_faces(faces: &[[u32; 3]], before: &[SurfacePoint], after: &[SurfacePoint]) -> Vec<usize> {
+/// How well face `f` of S agrees with M: its normal dotted with M's normals at its corners.
+#[inline]
+fn facing(surfaces: &Surfaces, f: [u32; 3], p: &[SurfacePoint]) -> f32 {
+    let (a, b, c) = (&p[f[0] as usize], &p[f[1] as usize], &p[f[2] as usize]);
+    let n = (pos(b) - pos(a)).cross(pos(c) - pos(a));
+    let m = surfaces.normal_at(a) + surfaces.normal_at(b) + surfaces.normal_at(c);
+    n.dot(m)
+}
+
+/// Faces that the move from `before` to `after` turns against M (facing was positive, is not).
+fn new_folds(surfaces: &Surfaces, faces: &[[u32; 3]], before: &[SurfacePoint], after: &[SurfacePoint]) -> Vec<usize> {
     faces
         .par_iter()
         .enumerate()
-        .filter(|(_, f)| {
-            let n = |p: &[SurfacePoint]| {
-                let (a, b, c) = (pos(&p[f[0] as usize]), pos(&p[f[1] as usize]), pos(&p[f[2] as usize]));
-                (b - a).cross(c - a)
-            };
-            let (n0, n1) = (n(before), n(after));
-            n1.dot(n0) <= 0.0 && n0.length_squared() > 0.0
-        })
+        .filter(|&(_, &f)| facing(surfaces, f, after) <= 0.0 && facing(surfaces, f, before) > 0.0)
         .map(|(i, _)| i)
         .collect()
+}
+
+/// Shape quality of the faces around a vertex at `p`, measured in the plane normal to `n`
+/// (the normal of S at the vertex, held fixed while candidates are compared), plus a size
+/// term pulling its edges towards `target` length. Measuring in the tangent plane matters:
+/// in 3D, the faces around the tip of a protrusion grow more regular as the tip is pulled
+/// down, and the optimisation would shave protrusions off. Infinite when a face would turn
+/// over.
+fn vertex_energy(p: Vec3, n: Vec3, fan: &[[u32; 2]], ring: &[u32], points: &[SurfacePoint], target: f32) -> f32 {
+    const INV_4_SQRT3: f32 = 0.144_337_57;
+    let flat = |d: Vec3| d - n * n.dot(d);
+    let mut e = 0.0f32;
+    for &[x, y] in fan {
+        let (a, b) = (flat(pos(&points[x as usize]) - p), flat(pos(&points[y as usize]) - p));
+        let area2 = a.cross(b).dot(n);
+        if area2 <= 0.0 {
+            return f32::INFINITY;
+        }
+        let sum2 = a.length_squared() + (b - a).length_squared() + b.length_squared();
+        // 1 for an equilateral triangle, growing without bound as it degenerates.
+        e += sum2 * INV_4_SQRT3 / (0.5 * area2);
+    }
+    if target > 0.0 && std::env::var_os("SW_NOSIZE").is_none() {
+        for &j in ring {
+            let r = flat(pos(&points[j as usize]) - p).length() / target - 1.0;
+            e += 0.5 * r * r;
+        }
+    }
+    e
+}
+
+/// Greedy colouring: no two neighbours share a colour. Returns the vertices of each colour.
+fn colour_classes(topo: &Topology, n: usize) -> Vec<Vec<u32>> {
+    let mut colour = vec![u32::MAX; n];
+    let mut classes: Vec<Vec<u32>> = Vec::new();
+    for v in 0..n {
+        let mut used = 0u64;
+        for &j in topo.neighbours(v) {
+            let c = colour[j as usize];
+            if c < 64 {
+                used |= 1 << c;
+            }
+        }
+        let c = (!used).trailing_zeros().min(63);
+        colour[v] = c;
+        if classes.len() <= c as usize {
+            classes.resize(c as usize + 1, Vec::new());
+        }
+        classes[c as usize].push(v as u32);
+    }
+    classes
+}
+
+/// Shape optimisation in the sphere domain (our addition to Sect. 7): each vertex tries a few
+/// moves of its pre-image — six directions and the weighted umbrella target — evaluates them
+/// through F, and keeps the one that most improves the shape of its faces on M. Colour classes
+/// are processed in turn (Jacobi inside a class, so it maps to one dispatch per class), and
+/// a vertex's step shrinks when nothing improves. Moves are exact points of M and cannot fold
+/// a face, since folds have infinite energy. Returns the number of accepted moves.
+fn optimize_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, sweeps: u32) -> usize {
+    let n = level.points.len();
+    let classes = colour_classes(&level.topo, n);
+    let mut step: Vec<f32> = (0..n)
+        .map(|v| {
+            let ring = level.topo.neighbours(v);
+            let s = ring.iter().map(|&j| (v3(level.pre[j as usize]) - v3(level.pre[v])).length()).sum::<f32>();
+            0.25 * s / ring.len().max(1) as f32
+        })
+        .collect();
+    let mut density = Vec::new();
+    let mut accepted = 0;
+    const DIRS: usize = 6;
+    for sweep in 0..sweeps {
+        kernels.density(&level.topo.ring_offsets, &level.topo.ring, &level.positions(), &mut density);
+        let own = level.normals();
+        for class in &classes {
+            // Candidates: DIRS directions in the sphere's tangent plane, and the umbrella target.
+            let queries: Vec<Vec4> = class
+                .par_iter()
+                .flat_map_iter(|&v| {
+                    let v = v as usize;
+                    let s = v3(level.pre[v]);
+                    let helper = if s.x.abs() < 0.6 { Vec3::X } else { Vec3::Y };
+                    let e1 = s.cross(helper).normalize();
+                    let e2 = s.cross(e1);
+                    let mut c = Vec3::ZERO;
+                    let mut w = 0.0;
+                    for &j in level.topo.neighbours(v) {
+                        c += v3(level.pre[j as usize]) * density[j as usize];
+                        w += density[j as usize];
+                    }
+                    let umbrella = if w > 0.0 { (s + 0.5 * (c / w - s)).normalize() } else { s };
+                    let h = step[v];
+                    let turn = sweep as f32 * 0.5;
+                    (0..DIRS)
+                        .map(move |k| {
+                            let a = turn + k as f32 * std::f32::consts::TAU / DIRS as f32;
+                            v4((s + (e1 * a.cos() + e2 * a.sin()) * h).normalize())
+                        })
+                        .chain(std::iter::once(v4(umbrella)))
+                })
+                .collect();
+            let evals = kernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface);
+            let points = &level.points;
+            let topo = &level.topo;
+            let fan = &level.fan;
+            let density = &density;
+            let own = &own;
+            let decisions: Vec<Option<usize>> = class
+                .par_iter()
+                .enumerate()
+                .map(|(i, &v)| {
+                    let v = v as usize;
+                    let (lo, hi) = (topo.ring_offsets[v] as usize, topo.ring_offsets[v + 1] as usize);
+                    let ring = &topo.ring[lo..hi];
+                    let target = ring.iter().map(|&j| density[j as usize]).sum::<f32>() / ring.len().max(1) as f32;
+                    let here = &points[v];
+                    let n = v3(own[v]);
+                    let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target);
+                    let mut best = (e0 * (1.0 - 1e-4), None);
+                    for k in 0..=DIRS {
+                        let c = &evals[i * (DIRS + 1) + k];
+                        if c.hit == 0 {
+                            continue;
+                        }
+                        let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target);
+                        if e < best.0 {
+                            best = (e, Some(k));
+                        }
+                    }
+                    best.1
+                })
+                .collect();
+            for (i, &v) in class.iter().enumerate() {
+                let v = v as usize;
+                match decisions[i] {
+                    Some(k) => {
+                        level.pre[v] = queries[i * (DIRS + 1) + k];
+                        level.points[v] = evals[i * (DIRS + 1) + k];
+                        accepted += 1;
+                    }
+                    None => step[v] *= 0.5,
+                }
+            }
+        }
+    }
+    accepted
 }

@@ -98,18 +98,19 @@ fn project_matches_brute_force_nearest_front_hit() {
 fn relax_sphere_mode_stays_on_the_sphere_and_surface_mode_is_tangential() {
     let m = shapes::icosphere(3);
     let topo = Topology::new(m.positions.len(), &m.faces);
+    let fan = topo.fan(&m.faces);
     let mut rng = Rng(3);
     let pos: Vec<Vec4> = m.positions.iter().map(|&p| to4((p + 0.05 * rng.unit()).normalize())).collect();
     let density: Vec<f32> = (0..pos.len()).map(|_| 0.5 + rng.next() as f32).collect();
     let normals: Vec<Vec4> = pos.iter().map(|p| to4(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64).normalize())).collect();
     let mut out = Vec::new();
-    let params = RelaxParams { vertex_count: pos.len() as u32, mode: MODE_SPHERE, alpha: 0.5, _pad: 0 };
-    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &pos, &density, &normals, &mut out);
+    let params = RelaxParams { vertex_count: pos.len() as u32, mode: MODE_SPHERE, alpha: 0.5, shape: 0.0 };
+    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &fan, &pos, &pos, &density, &normals, &mut out);
     for p in &out {
         assert!((Vec3::from_slice(&p[..3]).length() - 1.0).abs() < 1e-6);
     }
     let params = RelaxParams { mode: MODE_SURFACE, ..params };
-    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &pos, &density, &normals, &mut out);
+    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &fan, &pos, &pos, &density, &normals, &mut out);
     for v in 0..pos.len() {
         let step = Vec3::from_slice(&out[v][..3]) - Vec3::from_slice(&pos[v][..3]);
         let n = Vec3::from_slice(&normals[v][..3]);
@@ -119,7 +120,7 @@ fn relax_sphere_mode_stays_on_the_sphere_and_surface_mode_is_tangential() {
     let ones = vec![1.0f32; pos.len()];
     let params = RelaxParams { alpha: 1.0, mode: MODE_SURFACE, ..params };
     let zero = vec![[0.0f32; 4]; pos.len()];
-    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &pos, &ones, &zero, &mut out);
+    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &fan, &pos, &pos, &ones, &zero, &mut out);
     for v in 0..pos.len() {
         let ring = topo.neighbours(v);
         let c = ring.iter().map(|&j| Vec3::from_slice(&pos[j as usize][..3])).sum::<Vec3>() / ring.len() as f32;

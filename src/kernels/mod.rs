@@ -60,14 +60,16 @@ pub(crate) fn v4(a: glam::Vec3) -> Vec4 {
 pub trait Kernels: Sync {
     /// Human-readable backend name (e.g. "cpu (2 threads)").
     fn name(&self) -> String;
-    /// One Jacobi step of `relax`.
+    /// One Jacobi step of `relax` (reads positions on M and sphere pre-images).
     #[allow(clippy::too_many_arguments)]
     fn relax(
         &self,
         params: &RelaxParams,
         ring_offsets: &[u32],
         ring: &[u32],
-        positions: &[Vec4],
+        fan: &[[u32; 2]],
+        surface: &[Vec4],
+        sphere: &[Vec4],
         density: &[f32],
         normals: &[Vec4],
         out: &mut Vec<Vec4>,
@@ -93,12 +95,14 @@ impl Kernels for CpuKernels {
         params: &RelaxParams,
         ring_offsets: &[u32],
         ring: &[u32],
-        positions: &[Vec4],
+        fan: &[[u32; 2]],
+        surface: &[Vec4],
+        sphere: &[Vec4],
         density: &[f32],
         normals: &[Vec4],
         out: &mut Vec<Vec4>,
     ) {
-        relax::relax(params, ring_offsets, ring, positions, density, normals, out)
+        relax::relax(params, ring_offsets, ring, fan, surface, sphere, density, normals, out)
     }
     fn density(&self, ring_offsets: &[u32], ring: &[u32], surface: &[Vec4], out: &mut Vec<f32>) {
         relax::density(ring_offsets, ring, surface, out)

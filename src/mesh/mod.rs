@@ -163,6 +163,26 @@ impl Topology {
         Self { edges, face_edges, ring_offsets, ring }
     }
 
+    /// For each ring slot, the opposite edge (a, b) of one face around the vertex, counter-
+    /// clockwise (face (v, a, b)). On a closed manifold a vertex has as many faces as
+    /// neighbours, so this shares `ring_offsets`; the slots of a vertex are in face order, not
+    /// matched to `ring`.
+    pub fn fan(&self, faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
+        let n = self.ring_offsets.len() - 1;
+        let mut fill: Vec<u32> = self.ring_offsets[..n].to_vec();
+        let mut fan = vec![[0u32; 2]; self.ring.len()];
+        for &[a, b, c] in faces {
+            for (v, x, y) in [(a, b, c), (b, c, a), (c, a, b)] {
+                let slot = fill[v as usize];
+                if slot < self.ring_offsets[v as usize + 1] {
+                    fan[slot as usize] = [x, y];
+                    fill[v as usize] += 1;
+                }
+            }
+        }
+        fan
+    }
+
     #[inline]
     pub fn neighbours(&self, v: usize) -> &[u32] {
         &self.ring[self.ring_offsets[v] as usize..self.ring_offsets[v + 1] as usize]

@@ -1,0 +1,116 @@
+//! The command line as a user meets it: outputs, reports, and errors on bad input.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+fn shrinkwrap() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_shrinkwrap"))
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn demo_writes_input_hierarchy_remesh_and_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let status = shrinkwrap().args(["demo", "--levels", "3", "--quiet", "--out"]).arg(&out).status().unwrap();
+    assert!(status.success());
+    for f in ["input.obj", "remeshed.obj", "report.json", "hierarchy/level_0.obj", "hierarchy/level_3.obj", "hierarchy/param.txt"] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let s = &report["summary"];
+    let base = s["base_faces"].as_u64().unwrap();
+    assert_eq!(s["output_faces"].as_u64().unwrap(), base * 64);
+    assert_eq!(s["sphere_flips"].as_u64().unwrap(), 0);
+    for key in ["hausdorff", "rms"] {
+        assert!(s["distances"][key].as_f64().unwrap() > 0.0);
+    }
+    for key in ["min_deg", "p1_deg", "mean_deg"] {
+        assert!(s["angles"][key].as_f64().unwrap() > 0.0);
+    }
+    for key in ["validate", "parameterize", "base_mesh", "shrink_wrap"] {
+        assert!(s["seconds"][key].as_f64().is_some(), "no time for {key}");
+    }
+    // The parameterization file: one line per vertex of the finest level.
+    let param = std::fs::read_to_string(out.join("hierarchy/param.txt")).unwrap();
+    let rows: Vec<&str> = param.lines().filter(|l| !l.starts_with('#')).skip(1).collect();
+    assert_eq!(rows.len() as u64, s["output_vertices"].as_u64().unwrap());
+    for r in rows.iter().take(50) {
+        let v: Vec<f64> = r.split_whitespace().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(v.len(), 4);
+        assert!((v[0] as u64) < base);
+        assert!((v[1] + v[2] + v[3] - 1.0).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn remesh_writes_obj_and_ply_and_the_hierarchy() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.obj");
+    shrinkwrap::mesh::io::write_mesh(&input, &shrinkwrap::shapes::ellipsoid(glam::DVec3::new(1.5, 1.0, 0.7), 3)).unwrap();
+    for ext in ["obj", "ply"] {
+        let out = dir.path().join(format!("out.{ext}"));
+        let h = dir.path().join(format!("h_{ext}"));
+        let st = shrinkwrap().arg("remesh").arg(&input).arg("-o").arg(&out).args(["--levels", "2", "-q", "--hierarchy"]).arg(&h).status().unwrap();
+        assert!(st.success());
+        let back = shrinkwrap::mesh::io::read_mesh(&out).unwrap().mesh;
+        let l2 = shrinkwrap::mesh::io::read_mesh(&h.join("level_2.obj")).unwrap().mesh;
+        assert_eq!(back.faces, l2.faces);
+        assert_eq!(files_in(&h), ["level_0.obj", "level_1.obj", "level_2.obj", "param.txt"]);
+    }
+}
+
+/// Every bad mesh: non-zero exit, a message naming the problem, no output file, input untouched.
+#[test]
+fn bad_meshes_fail_cleanly() {
+    let Some(dir) = common::meshes_dir() else { return };
+    let cases = [
+        ("bad/stanford-bunny.obj", "not closed"),
+        ("bad/cow.obj", "pinch"),
+        ("bad/fertility.off", "genus 4"),
+    ];
+    for (name, needle) in cases {
+        let input = dir.join(name);
+        let before = std::fs::read(&input).unwrap();
+        let out = tempfile::tempdir().unwrap();
+        let o = shrinkwrap().arg("remesh").arg(&input).arg("-o").arg(out.path().join("x.obj")).arg("--report").arg(out.path().join("r.json")).output().unwrap();
+        assert!(!o.status.success(), "{name} was accepted");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(needle), "{name}: message {err:?} does not mention {needle:?}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(files_in(out.path()).is_empty(), "{name} left {:?}", files_in(out.path()));
+        assert_eq!(std::fs::read(&input).unwrap(), before);
+    }
+}
+
+#[test]
+fn garbage_and_bad_arguments_fail_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.ply");
+    std::fs::write(&junk, b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\nend_header\n").unwrap();
+    let out = dir.path().join("o.obj");
+    let o = shrinkwrap().arg("remesh").arg(&junk).arg("-o").arg(&out).output().unwrap();
+    assert!(!o.status.success());
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
+    assert!(!out.exists());
+    // Output over the input is refused.
+    let input = dir.path().join("in.obj");
+    shrinkwrap::mesh::io::write_mesh(&input, &shrinkwrap::shapes::icosphere(2)).unwrap();
+    let before = std::fs::read(&input).unwrap();
+    let o = shrinkwrap().arg("remesh").arg(&input).arg("-o").arg(&input).output().unwrap();
+    assert!(!o.status.success());
+    assert_eq!(std::fs::read(&input).unwrap(), before);
+    // Unsupported output extension, odd base face count, too many levels.
+    for args in [vec!["-o", "x.stl"], vec!["-o", "x.obj", "--base-faces", "21"], vec!["-o", "x.obj", "--levels", "11"]] {
+        let o = shrinkwrap().arg("remesh").arg(&input).args(&args).current_dir(dir.path()).output().unwrap();
+        assert!(!o.status.success(), "{args:?} accepted");
+        assert!(String::from_utf8_lossy(&o.stderr).contains("error"), "{args:?}");
+    }
+}
