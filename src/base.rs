@@ -37,7 +37,7 @@ pub struct BaseOptions {
 
 impl Default for BaseOptions {
     fn default() -> Self {
-        Self { target_faces: None, cv_target: 0.1, max_faces: 128, min_cover: 0.7, max_stretch: 3.0 }
+        Self { target_faces: None, cv_target: 0.1, max_faces: 128, min_cover: 0.7, max_stretch: f64::INFINITY }
     }
 }
 

@@ -408,6 +408,16 @@ fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, 
         let normals: Vec<Vec4> = level.points.par_iter().map(|p| v4(surfaces.normal_at(p))).collect();
         let own_normals = level.normals();
         kernels.density(&level.topo.ring_offsets, &level.topo.ring, &positions, &mut density);
+        if std::env::var_os("SW_ALT").is_some() && step % 2 == 0 {
+            let (moved, evaluated) = sphere_step(kernels, surfaces, level, &density, alpha);
+            for v in 0..n {
+                if evaluated[v].hit == 1 {
+                    level.pre[v] = moved[v];
+                    level.points[v] = evaluated[v];
+                }
+            }
+            continue;
+        }
         let params = RelaxParams { vertex_count: n as u32, mode: MODE_SURFACE, alpha, shape: std::env::var("SW_SHAPE").map(|v| v.parse().unwrap()).unwrap_or(0.0) };
         kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &level.fan, &positions, &level.pre, &density, &own_normals, &mut moved);
         // A relaxed vertex may move at most half its average edge length along the normal.
