@@ -30,14 +30,11 @@ pub struct BaseOptions {
     pub max_faces: usize,
     /// Smallest fraction of M's area that S0's flat triangles must cover. Default 0.7.
     pub min_cover: f64,
-    /// Largest stretch (squared edge length on M over the mean area of its two cells, 1 for
-    /// equilateral cells) of any base edge. Default 3.
-    pub max_stretch: f64,
 }
 
 impl Default for BaseOptions {
     fn default() -> Self {
-        Self { target_faces: None, cv_target: 0.1, max_faces: 128, min_cover: 0.7, max_stretch: f64::INFINITY }
+        Self { target_faces: None, cv_target: 0.1, max_faces: 128, min_cover: 0.7 }
     }
 }
 
@@ -192,9 +189,8 @@ fn wrap_cover(on_m: &[DVec3], faces: &[[u32; 3]], area_m: f64) -> f64 {
 
 /// Build the base mesh on the sphere for M (with sphere map `sphere`). `eval` maps points of
 /// the sphere to M (the parameterization F); it is used to check that S0 wraps M: without a
-/// face count target, the base keeps growing while the cell areas vary too much, while some
-/// pair of cells is too elongated on M (`max_stretch`), or while S0 covers less than
-/// `min_cover` of M's area (a base too coarse for the shape's protrusions).
+/// face count target, the base keeps growing while the cell areas vary too much or while S0
+/// covers less than `min_cover` of M's area (a base too coarse for the shape's protrusions).
 pub fn build(mesh: &TriMesh, sphere: &[DVec3], opts: &BaseOptions, eval: &dyn Fn(&[DVec3]) -> Vec<DVec3>) -> BaseMesh {
     let area_m = mesh.area();
     let (mut pts, mut faces) = icosahedron();
@@ -214,14 +210,10 @@ pub fn build(mesh: &TriMesh, sphere: &[DVec3], opts: &BaseOptions, eval: &dyn Fn
         let areas = cells.areas(faces.len());
         let cv = coefficient_of_variation(&areas);
         let on_m = eval(&pts);
-        let stretch = max_stretch(&faces, &areas, &on_m);
-        if std::env::var_os("SW_DEBUG").is_some() {
-            eprintln!("base: {} faces cv {cv:.3} stretch {stretch:.2} steps {relax_steps}", faces.len());
-        }
         let want_more = match opts.target_faces {
             Some(t) => faces.len() < t,
             None if faces.len() + 2 > opts.max_faces => false,
-            None if cv > opts.cv_target || stretch > opts.max_stretch => true,
+            None if cv > opts.cv_target => true,
             None => wrap_cover(&on_m, &faces, area_m) < opts.min_cover,
         };
         if !want_more {
@@ -234,7 +226,7 @@ pub fn build(mesh: &TriMesh, sphere: &[DVec3], opts: &BaseOptions, eval: &dyn Fn
         .max(1)
         .min((faces.len() / 10).max(1));
         let old = faces.len();
-        splits += split_largest(&mut pts, &mut faces, &areas, &on_m, budget);
+        splits += split_largest(&mut pts, &mut faces, &areas, budget);
         adj = face_adjacency(&faces);
         // Faces keep their ids where they survive; new faces start the walk from 0.
         for c in cells.cell.iter_mut() {
@@ -337,35 +329,10 @@ fn relax_round(pts: &mut [DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]], cells: &
     STEPS
 }
 
-/// How elongated the two cells beside an edge are: its squared length on M over the mean area
-/// of the two cells, scaled so that two equilateral triangles give 1.
-#[inline]
-fn edge_stretch(a: DVec3, b: DVec3, summed_area: f64) -> f64 {
-    const EQUILATERAL: f64 = 2.309_401_076_758_503; // 4 / sqrt(3) = side^2 / area
-    (b - a).length_squared() / (0.5 * summed_area).max(1e-300) / EQUILATERAL
-}
-
-/// The largest stretch of any edge of C, with positions `on_m` = F(C).
-fn max_stretch(faces: &[[u32; 3]], areas: &[f64], on_m: &[DVec3]) -> f64 {
-    let adj = face_adjacency(faces);
-    let mut worst = 0.0f64;
-    for (f, face) in faces.iter().enumerate() {
-        for k in 0..3 {
-            let g = adj[f][k];
-            if g != u32::MAX {
-                let (a, b) = (face[k] as usize, face[(k + 1) % 3] as usize);
-                worst = worst.max(edge_stretch(on_m[a], on_m[b], areas[f] + areas[g as usize]));
-            }
-        }
-    }
-    worst
-}
-
-/// Split up to `budget` edges with the largest score, no cell twice. An edge's score is the
-/// summed area of its two cells (the paper's rule) times its stretch (see [`edge_stretch`]),
-/// so long thin cells are cut across first. The new vertex is the spherical midpoint; both
-/// cells are bisected. Returns splits made.
-fn split_largest(pts: &mut Vec<DVec3>, faces: &mut Vec<[u32; 3]>, areas: &[f64], on_m: &[DVec3], budget: usize) -> usize {
+/// Split up to `budget` edges with the largest summed area of their two cells (the paper's
+/// rule), no cell twice. The new vertex is the spherical midpoint; both cells are bisected.
+/// Returns splits made.
+fn split_largest(pts: &mut Vec<DVec3>, faces: &mut Vec<[u32; 3]>, areas: &[f64], budget: usize) -> usize {
     let mut by_edge: HashMap<(u32, u32), u32> = HashMap::new();
     for (f, face) in faces.iter().enumerate() {
         for k in 0..3 {
@@ -376,9 +343,7 @@ fn split_largest(pts: &mut Vec<DVec3>, faces: &mut Vec<[u32; 3]>, areas: &[f64],
     for (&(a, b), &f) in &by_edge {
         if a < b {
             if let Some(&g) = by_edge.get(&(b, a)) {
-                let summed = areas[f as usize] + areas[g as usize];
-                let stretch = edge_stretch(on_m[a as usize], on_m[b as usize], summed);
-                edges.push((summed * stretch.max(1.0), a, b, f, g));
+                edges.push((areas[f as usize] + areas[g as usize], a, b, f, g));
             }
         }
     }

@@ -117,11 +117,7 @@ pub fn remesh(mesh: TriMesh, opts: &Options, kernels: &dyn Kernels, progress: Pr
     timings.base_mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let mut wo = opts.wrap.clone();
-    if let Ok(v) = std::env::var("SW_SWITCH") { wo.switch_fraction = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("SW_SURF") { wo.surface_steps = v.parse().unwrap(); }
-    if let Ok(v) = std::env::var("SW_SPH") { wo.sphere_steps = v.parse().unwrap(); }
-    let hierarchy = wrap::wrap(kernels, &surfaces, &base, &wo, progress)?;
+    let hierarchy = wrap::wrap(kernels, &surfaces, &base, &opts.wrap, progress)?;
     timings.shrink_wrap = t.elapsed().as_secs_f64();
 
     let t = Instant::now();

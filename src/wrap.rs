@@ -39,15 +39,36 @@ pub struct WrapOptions {
     pub levels: u32,
     /// Relaxation steps per level in the sphere domain. Default 24.
     pub sphere_steps: u32,
-    /// Relaxation steps per level on the surface. Default 16.
+    /// Sweeps of shape optimisation in the sphere domain after the umbrella steps of each
+    /// sphere level (and on S0). Improves angles, but at coarse levels it trades away
+    /// protrusions (measured: spot 1st-percentile angle 15.8° → 21.1°, Hausdorff 0.57% →
+    /// 0.77%; armadillo Hausdorff 3.0% → 5.6%). Default 0 (off).
+    pub sphere_shape_sweeps: u32,
+    /// Relaxation steps per level on the surface. Default 60.
     pub surface_steps: u32,
+    /// Weight of the shape term (equilateral targets) in the surface relaxation, 0..1.
+    /// Default 0.3.
+    pub surface_shape: f32,
+    /// On a surface level, the farthest a vertex may wander from where the level started, in
+    /// average edge lengths; a move beyond it falls back to the sphere step. Keeps the
+    /// membrane from sliding off thin protrusions (measured on horse.ply: Hausdorff 6.8% with
+    /// no limit, 1.9% at 0.5). Default 0.5.
+    pub surface_leash: f32,
     /// Fraction of consistent edge projections needed to move to the surface. Default 0.95.
     pub switch_fraction: f64,
 }
 
 impl Default for WrapOptions {
     fn default() -> Self {
-        Self { levels: 5, sphere_steps: 24, surface_steps: 16, switch_fraction: 0.95 }
+        Self {
+            levels: 5,
+            sphere_steps: 24,
+            sphere_shape_sweeps: 0,
+            surface_steps: 60,
+            surface_shape: 0.3,
+            surface_leash: 0.5,
+            switch_fraction: 0.95,
+        }
     }
 }
 
@@ -218,9 +239,7 @@ pub fn wrap(
         });
     }
     let mut level = Level::new(base.faces.clone(), points, pre);
-    if let Ok(v) = std::env::var("SW_OPT0") {
-        optimize_sphere(kernels, surfaces, &mut level, v.parse().unwrap());
-    }
+    optimize_sphere(kernels, surfaces, &mut level, opts.sphere_shape_sweeps);
     let mut param = BaseParam::base(level.points.len(), &level.faces);
     let mut domain = Domain::Sphere;
     let mut levels = vec![level.mesh()];
@@ -259,12 +278,10 @@ pub fn wrap(
         let relax_fallbacks = match domain {
             Domain::Sphere => {
                 let r = relax_sphere(kernels, surfaces, &mut level, opts.sphere_steps);
-                let sweeps: u32 = std::env::var("SW_OPT").map(|v| v.parse().unwrap()).unwrap_or(0);
-                let sweeps = if std::env::var_os("SW_LAST").is_some() && k < opts.levels { 0 } else { sweeps };
-                optimize_sphere(kernels, surfaces, &mut level, sweeps);
+                optimize_sphere(kernels, surfaces, &mut level, opts.sphere_shape_sweeps);
                 r
             }
-            Domain::Surface => relax_surface(kernels, surfaces, &mut level, opts.surface_steps),
+            Domain::Surface => relax_surface(kernels, surfaces, &mut level, opts),
         };
         levels.push(level.mesh());
         stats.push(LevelStats {
@@ -397,28 +414,21 @@ fn relax_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, s
 /// along M's normal there. A vertex whose projection misses or jumps takes the sphere-domain
 /// step instead; a move that would turn a face of S against M is undone. Returns the number of
 /// vertices that fell back (to the sphere step, or to staying put).
-fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, steps: u32) -> usize {
+fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, opts: &WrapOptions) -> usize {
     let n = level.points.len();
+    let steps = opts.surface_steps;
     let mut density = Vec::new();
     let mut moved = Vec::new();
     let mut fell_back = 0;
+    let anchor = level.positions();
+    let leash = opts.surface_leash;
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         let positions = level.positions();
         let normals: Vec<Vec4> = level.points.par_iter().map(|p| v4(surfaces.normal_at(p))).collect();
         let own_normals = level.normals();
         kernels.density(&level.topo.ring_offsets, &level.topo.ring, &positions, &mut density);
-        if std::env::var_os("SW_ALT").is_some() && step % 2 == 0 {
-            let (moved, evaluated) = sphere_step(kernels, surfaces, level, &density, alpha);
-            for v in 0..n {
-                if evaluated[v].hit == 1 {
-                    level.pre[v] = moved[v];
-                    level.points[v] = evaluated[v];
-                }
-            }
-            continue;
-        }
-        let params = RelaxParams { vertex_count: n as u32, mode: MODE_SURFACE, alpha, shape: std::env::var("SW_SHAPE").map(|v| v.parse().unwrap()).unwrap_or(0.0) };
+        let params = RelaxParams { vertex_count: n as u32, mode: MODE_SURFACE, alpha, shape: opts.surface_shape };
         kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &level.fan, &positions, &level.pre, &density, &own_normals, &mut moved);
         // A relaxed vertex may move at most half its average edge length along the normal.
         let rays: Vec<ProjectRay> = (0..n)
@@ -429,7 +439,9 @@ fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, 
             })
             .collect();
         let hits = kernels.project(&rays, &surfaces.surface_bvh);
-        let missed: Vec<usize> = (0..n).filter(|&v| hits[v].hit == 0).collect();
+        let missed: Vec<usize> = (0..n)
+            .filter(|&v| hits[v].hit == 0 || (pos(&hits[v]) - v3(anchor[v])).length() > leash * density[v])
+            .collect();
         let mut candidate: Vec<SurfacePoint> = hits;
         let mut stayed = vec![false; n];
         if !missed.is_empty() {
@@ -451,9 +463,6 @@ fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, 
                     stayed[v as usize] = true;
                 }
             }
-        }
-        if std::env::var_os("SW_DEBUG").is_some() && (step == 0 || step + 1 == steps) {
-            eprintln!("surface step {step}: n {n} missed {} stayed {}", missed.len(), stayed.iter().filter(|&&s| s).count());
         }
         fell_back += missed.len() + stayed.iter().filter(|&&s| s).count();
         for v in 0..n {
@@ -505,7 +514,7 @@ fn vertex_energy(p: Vec3, n: Vec3, fan: &[[u32; 2]], ring: &[u32], points: &[Sur
         // 1 for an equilateral triangle, growing without bound as it degenerates.
         e += sum2 * INV_4_SQRT3 / (0.5 * area2);
     }
-    if target > 0.0 && std::env::var_os("SW_NOSIZE").is_none() {
+    if target > 0.0 {
         for &j in ring {
             let r = flat(pos(&points[j as usize]) - p).length() / target - 1.0;
             e += 0.5 * r * r;

@@ -5,7 +5,7 @@
 
 use glam::DVec3;
 use shrinkwrap::TriMesh;
-use shrinkwrap::sphere::{Distortion, count_flips, parameterize, spherical_areas};
+use shrinkwrap::sphere::{count_flips, parameterize, spherical_areas};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -14,17 +14,12 @@ use std::time::Instant;
 
 /// Parameterize and check everything; returns the seconds taken.
 fn check(name: &str, mesh: &TriMesh) -> f64 {
-    check_distortion(name, mesh).0
-}
-
-/// [`check`], also returning the distortion of the map.
-fn check_distortion(name: &str, mesh: &TriMesh) -> (f64, Distortion) {
     let t = Instant::now();
     let map = parameterize(mesh).unwrap_or_else(|e| panic!("{name}: {e}"));
     let secs = t.elapsed().as_secs_f64();
     let d = &map.distortion;
     eprintln!(
-        "{name:>18}: V {:>6} F {:>6}  {secs:6.2} s  flips {}  area ratio min {:.2e} p1 {:.3} median {:.3} p99 {:.3} max {:.2}  anisotropy median {:.2} p90 {:.2} p99 {:.2} max {:.1}",
+        "{name:>18}: V {:>6} F {:>6}  {secs:6.2} s  flips {}  area ratio min {:.2e} p1 {:.3} median {:.3} p99 {:.3} max {:.2}",
         mesh.positions.len(),
         mesh.faces.len(),
         map.flips,
@@ -32,11 +27,7 @@ fn check_distortion(name: &str, mesh: &TriMesh) -> (f64, Distortion) {
         d.area_ratio_p1,
         d.area_ratio_median,
         d.area_ratio_p99,
-        d.area_ratio_max,
-        d.anisotropy_median,
-        d.anisotropy_p90,
-        d.anisotropy_p99,
-        d.anisotropy_max
+        d.area_ratio_max
     );
     let p = &map.points;
     assert_eq!(p.len(), mesh.positions.len(), "{name}: point count");
@@ -71,7 +62,7 @@ fn check_distortion(name: &str, mesh: &TriMesh) -> (f64, Distortion) {
             w / std::f64::consts::TAU
         );
     }
-    (secs, map.distortion)
+    secs
 }
 
 // ---- generated shapes --------------------------------------------------------------------
@@ -456,24 +447,6 @@ fn real(name: &str) {
     }
 }
 
-/// A real mesh whose map must be close to conformal with bounded area distortion.
-fn real_conformal(name: &str) {
-    if let Some(m) = load(name) {
-        let (_, d) = check_distortion(name, &m);
-        assert!(
-            d.anisotropy_median <= 1.3 && d.anisotropy_p90 <= 2.5,
-            "{name}: anisotropy median {} p90 {}",
-            d.anisotropy_median,
-            d.anisotropy_p90
-        );
-        assert!(
-            d.area_ratio_min >= 1e-3,
-            "{name}: area ratio min {}",
-            d.area_ratio_min
-        );
-    }
-}
-
 #[test]
 fn real_knight() {
     real("decimated-knight.off");
@@ -481,12 +454,12 @@ fn real_knight() {
 
 #[test]
 fn real_spot() {
-    real_conformal("spot.obj");
+    real("spot.obj");
 }
 
 #[test]
 fn real_fandisk() {
-    real_conformal("fandisk.off");
+    real("fandisk.off");
 }
 
 #[test]
@@ -496,12 +469,12 @@ fn real_hammer() {
 
 #[test]
 fn real_armadillo() {
-    real_conformal("armadillo.obj");
+    real("armadillo.obj");
 }
 
 #[test]
 fn real_horse() {
-    real_conformal("horse.ply");
+    real("horse.ply");
 }
 
 #[test]
@@ -511,7 +484,7 @@ fn real_scorpion() {
 
 #[test]
 fn real_igea() {
-    real_conformal("igea.ply");
+    real("igea.ply");
 }
 
 #[test]

@@ -1,11 +1,7 @@
 //! Progressive embedding on the sphere: the tetrahedron at the end of the simplification is
 //! placed on the sphere and the vertex splits are replayed in reverse, each new vertex placed
 //! inside the kernel of its ring (so no face ever flips), then improved by flip-free moves
-//! that lower a near-conformal energy of its faces (see [`face_conformal`]): a concave power
-//! of the area-weighted MIPS excess, which keeps most faces close to similar and concentrates
-//! the unavoidable angle distortion on few faces, plus a barrier on small area ratios. The L2
-//! stretch (Sander et al. 2001, as used by Praun & Hoppe 2003) remains available
-//! (`lambda < 0`).
+//! that lower the L2 stretch of its faces (Sander et al. 2001, as used by Praun & Hoppe 2003).
 
 use super::simplify::Hierarchy;
 use glam::{DVec2, DVec3};
@@ -46,15 +42,8 @@ pub(crate) struct Params {
     pub growth: f64,
     /// Sweeps at full resolution.
     pub final_sweeps: usize,
-    /// Local descent iterations for a newly inserted vertex.
+    /// Local stretch iterations for a newly inserted vertex.
     pub insert_iters: usize,
-    /// Weight of the area barrier of the conformal energy; negative: L2 stretch instead.
-    pub lambda: f64,
-    /// Power applied to the per-face MIPS excess (< 1 concentrates the angle distortion).
-    pub pow: f64,
-    /// Offset of the MIPS excess (kappa - 1) under the power, which keeps the energy smooth
-    /// at conformal faces: distortions well below it are penalised as by plain MIPS.
-    pub eps: f64,
 }
 
 impl Default for Params {
@@ -64,9 +53,6 @@ impl Default for Params {
             growth: 1.5,
             final_sweeps: 8,
             insert_iters: 4,
-            lambda: 6e-6,
-            pow: 0.375,
-            eps: 0.1,
         }
     }
 }
@@ -111,108 +97,25 @@ fn face_stretch(
     Some((e, g))
 }
 
-/// Area-weighted MIPS energy plus an area barrier of one face, with the parameter triangle
-/// (q1, q2, q3) in the plane and the surface triangle (0, p2, p3); and its gradient with
-/// respect to q1. With J the Jacobian parameter -> surface, A the surface area and
-/// r = c * (parameter area) / A the normalised area ratio (average 1),
-/// kappa = |J|^2 / (2 det J) = (s1/s2 + s2/s1) / 2 (1 for a similarity, scale-invariant) and
-/// E = A * ((kappa - 1 + eps)^pow + lambda / r^2),
-/// with A kappa = |N|^2 / (4 dd) and A lambda / r^2 = lambda * A2^3 / (2 c^2 dd^2), dd being
-/// twice the parameter area and A2 twice the surface area. With pow = 1 this is plain MIPS,
-/// which spreads the distortion forced by protrusions over the whole surface; pow < 1 makes
-/// many conformal faces cheaper than a few distorted ones. The barrier is negligible for r
-/// well above sqrt(lambda) and keeps compressed faces (tips of protrusions, which a conformal
-/// map shrinks exponentially) from shrinking without bound. Both terms blow up as the
-/// parameter triangle degenerates. None when it is not counter-clockwise.
-/// Beyond this MIPS excess the per-face energy continues linearly (tangent of the power):
-/// no reward for letting an already distorted face degenerate further.
-const KMAX: f64 = 50.0;
-#[inline]
-#[allow(clippy::too_many_arguments)]
-fn face_conformal(
-    q1: DVec2,
-    q2: DVec2,
-    q3: DVec2,
-    p2: DVec3,
-    p3: DVec3,
-    a2: f64,
-    c: f64,
-    lambda: f64,
-    pow: f64,
-    eps: f64,
-) -> Option<(f64, DVec2)> {
-    let (s1, t1) = (q1.x, q1.y);
-    let (s2, t2, s3, t3) = (q2.x, q2.y, q3.x, q3.y);
-    let dd = (s2 - s1) * (t3 - t1) - (s3 - s1) * (t2 - t1);
-    if dd.is_nan() || dd <= 0.0 {
-        return None;
-    }
-    let ns = p2 * (t3 - t1) + p3 * (t1 - t2);
-    let nt = p2 * (s1 - s3) + p3 * (s2 - s1);
-    let nn = ns.length_squared() + nt.length_squared();
-    let inv = 1.0 / dd;
-    let ar = a2 * inv / c;
-    let eb = 0.5 * lambda * a2 * ar * ar;
-    let dn = DVec2::new(2.0 * nt.dot(p2 - p3), 2.0 * ns.dot(p3 - p2));
-    let dd1 = DVec2::new(t2 - t3, s3 - s2);
-    let dk = (0.5 * inv / a2) * (dn - nn * inv * dd1);
-    let (em, gm) = if pow == 1.0 {
-        (0.25 * nn * inv, 0.5 * a2 * dk)
-    } else {
-        let k = (0.5 * nn * inv / a2 - 1.0).max(0.0) + eps;
-        if k > KMAX {
-            // linear beyond KMAX: no reward for letting a sliver degenerate further
-            let kp = KMAX.powf(pow);
-            let slope = pow * kp / KMAX;
-            (
-                0.5 * a2 * (kp + slope * (k - KMAX)),
-                (0.5 * a2 * slope) * dk,
-            )
-        } else {
-            let kp = if pow == 0.375 {
-                // k^(1/4) k^(1/8): much cheaper than powf
-                let r4 = k.sqrt().sqrt();
-                r4 * r4.sqrt()
-            } else {
-                k.powf(pow)
-            };
-            (0.5 * a2 * kp, (0.5 * a2 * pow * kp / k) * dk)
-        }
-    };
-    let e = em + eb;
-    let g = gm - 2.0 * eb * inv * dd1;
-    Some((e, g))
-}
-
 /// The fan of the free vertex: its outer sphere points, the 3D edge vectors on M from the free
 /// vertex, and the surface areas of its faces.
 pub(crate) struct Local {
     y: Vec<[DVec3; 2]>,
     d: Vec<[DVec3; 2]>,
     w: Vec<f64>,
-    /// Area-barrier weight (negative: stretch energy), the area normalisation (total surface
-    /// area / total parameter area), and the power and offset of the MIPS excess.
-    lambda: f64,
-    c: f64,
-    pow: f64,
-    eps: f64,
 }
 
 impl Local {
-    pub(crate) fn new(lambda: f64, c: f64, pow: f64, eps: f64) -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             y: Vec::with_capacity(16),
             d: Vec::with_capacity(16),
             w: Vec::with_capacity(16),
-            lambda,
-            c,
-            pow,
-            eps,
         }
     }
 
-    /// Energy (conformal or stretch) of the fan with the free vertex at the unit point x, each
-    /// face's parameter triangle being its chord triangle projected onto the plane normal to the
+    /// Stretch energy of the fan with the free vertex at the unit point x, each face's
+    /// parameter triangle being its chord triangle projected onto the plane normal to the
     /// face's centroid direction (its signed area vanishes exactly when the spherical
     /// triangle degenerates, which makes the energy a barrier against flips). With `grad`,
     /// also an approximate gradient (frames held fixed) in the tangent plane at x.
@@ -235,22 +138,7 @@ impl Local {
             let q2 = DVec2::new(ey.dot(f1), ey.dot(f2));
             let q3 = DVec2::new(ez.dot(f1), ez.dot(f2));
             let [p2, p3] = self.d[i];
-            let (ef, gf) = if self.lambda < 0.0 {
-                face_stretch(DVec2::ZERO, q2, q3, p2, p3, self.w[i])?
-            } else {
-                face_conformal(
-                    DVec2::ZERO,
-                    q2,
-                    q3,
-                    p2,
-                    p3,
-                    2.0 * self.w[i],
-                    self.c,
-                    self.lambda,
-                    self.pow,
-                    self.eps,
-                )?
-            };
+            let (ef, gf) = face_stretch(DVec2::ZERO, q2, q3, p2, p3, self.w[i])?;
             e += ef;
             if grad {
                 g += gf.x * f1 + gf.y * f2;
@@ -284,7 +172,7 @@ fn umbrella_move(x: DVec3, fan: &Fan, sp: &[DVec3]) -> DVec3 {
     x
 }
 
-/// One flip-free descent step of vertex `v`. Returns the new position (the old one
+/// One flip-free stretch-descent step of vertex `v`. Returns the new position (the old one
 /// when nothing improves).
 fn relax_vertex(v: usize, fan: &Fan, sp: &[DVec3], mp: &[DVec3], local: &mut Local) -> DVec3 {
     let x = sp[v];
@@ -293,11 +181,9 @@ fn relax_vertex(v: usize, fan: &Fan, sp: &[DVec3], mp: &[DVec3], local: &mut Loc
     local.w.clear();
     let p1 = mp[v];
     let mut rmin = f64::INFINITY;
-    let mut rmax = 0.0f64;
     for &[b, c] in fan.opp {
         let (yb, yc) = (sp[b as usize], sp[c as usize]);
         rmin = rmin.min(yb.distance(x));
-        rmax = rmax.max(yb.distance(x));
         let d2 = mp[b as usize] - p1;
         let d3 = mp[c as usize] - p1;
         local.y.push([yb, yc]);
@@ -313,31 +199,14 @@ fn relax_vertex(v: usize, fan: &Fan, sp: &[DVec3], mp: &[DVec3], local: &mut Loc
     }
     let dir = -g / gl;
     let mut s = 0.5 * rmin;
-    for it in 0..16 {
+    for _ in 0..16 {
         let cand = (x + s * dir).normalize();
         let ev = local.eval(cand, false);
         if let Some((e, _)) = ev
             && e < e0
             && fan_valid(cand, fan, sp)
         {
-            if it > 0 {
-                return cand;
-            }
-            // the full step was accepted: a vertex squeezed against a neighbour (rmin much
-            // below the ring size) may need to travel much further; expand while it helps
-            let (mut best, mut eb) = (cand, e);
-            while s < 0.25 * rmax {
-                s *= 2.0;
-                let c2 = (x + s * dir).normalize();
-                match local.eval(c2, false) {
-                    Some((e2, _)) if e2 < eb && fan_valid(c2, fan, sp) => {
-                        best = c2;
-                        eb = e2;
-                    }
-                    _ => break,
-                }
-            }
-            return best;
+            return cand;
         }
         // parabola through (0, e0) with slope -gl and (s, e)
         let next = match ev {
@@ -424,15 +293,11 @@ fn global_sweeps(
     alive: &[bool],
     sp: &mut [DVec3],
     mp: &[DVec3],
-    lambda: f64,
-    pow: f64,
-    eps: f64,
-) -> f64 {
+) {
     let n = sp.len();
     let fans = Fans::build(n, faces, alive);
     let classes = colour_classes(active, &fans, n);
-    let c = area_scale(faces, alive, sp, mp);
-    let mk = || Local::new(lambda, c, pow, eps);
+    let mk = Local::new;
     let mut newpos: Vec<DVec3> = Vec::new();
     for _ in 0..sweeps {
         for class in &classes {
@@ -456,22 +321,6 @@ fn global_sweeps(
             }
         }
     }
-    c
-}
-
-/// Total surface area over total parameter (projected chord triangle) area of the alive
-/// faces: the normalisation of the area ratio.
-fn area_scale(faces: &[[u32; 3]], alive: &[bool], sp: &[DVec3], mp: &[DVec3]) -> f64 {
-    let (mut am, mut ap) = (0.0, 0.0);
-    for (f, &[a, b, c]) in faces.iter().enumerate() {
-        if alive[f] {
-            let (a, b, c) = (a as usize, b as usize, c as usize);
-            am += (mp[b] - mp[a]).cross(mp[c] - mp[a]).length();
-            let m = (sp[a] + sp[b] + sp[c]).normalize_or_zero();
-            ap += (sp[b] - sp[a]).cross(sp[c] - sp[a]).dot(m).max(0.0);
-        }
-    }
-    if ap > 0.0 && am > 0.0 { am / ap } else { 1.0 }
 }
 
 /// Place v (split from u, with CCW fan `opp`) inside the kernel of its ring.
@@ -509,46 +358,38 @@ fn place_split(v: usize, u: usize, opp: &[[u32; 2]], sp: &[DVec3]) -> Result<DVe
             return Err("split: the ring of v is not a cycle".into());
         }
     }
-    // consecutive ring vertices turn by (0, pi) about u; a turn that rounds to a tiny
-    // negative value (a sliver) counts as zero instead of wrapping to 2 pi
     let mut total = 0.0;
     let mut a0 = ang(path[0]);
     let base = a0;
     for &w in &path[1..] {
         let a1 = ang(w);
         let mut d = a1 - a0;
-        if d > std::f64::consts::PI {
-            d -= std::f64::consts::TAU;
-        } else if d <= -std::f64::consts::PI {
+        while d <= 0.0 {
             d += std::f64::consts::TAU;
         }
-        total += d.max(0.0);
+        while d > std::f64::consts::TAU {
+            d -= std::f64::consts::TAU;
+        }
+        total += d;
         a0 = a1;
     }
-    let mut eps0 = f64::INFINITY;
+    let theta = base + 0.5 * total;
+    let dir = theta.cos() * e1 + theta.sin() * e2;
+    let mut eps = f64::INFINITY;
     for &[b, _] in opp {
         if b != u32u {
-            eps0 = eps0.min(sp[b as usize].distance(x));
+            eps = eps.min(sp[b as usize].distance(x));
         }
     }
-    eps0 *= 0.25;
+    eps *= 0.25;
     let mut p0 = None;
-    // the middle of the sector first, then other directions inside it
-    'dirs: for t in [0.5, 0.25, 0.75, 0.1, 0.9, 0.02, 0.98] {
-        let theta = base + t * total;
-        let dir = theta.cos() * e1 + theta.sin() * e2;
-        let mut eps = eps0;
-        for _ in 0..80 {
-            let cand = (x + eps * dir).normalize();
-            if cand == x {
-                break;
-            }
-            if fan_valid(cand, &fan, sp) {
-                p0 = Some(cand);
-                break 'dirs;
-            }
-            eps *= 0.5;
+    for _ in 0..80 {
+        let cand = (x + eps * dir).normalize();
+        if cand != x && fan_valid(cand, &fan, sp) {
+            p0 = Some(cand);
+            break;
         }
+        eps *= 0.5;
     }
     let p0 = p0.ok_or_else(|| format!("split of vertex {v} from {u}: no valid position near u"))?;
     Ok(umbrella_move(p0, &fan, sp))
@@ -607,12 +448,7 @@ pub(crate) fn embed(
     let mut active = verts.clone();
     let mut next_level = 16.0f64;
     let mut opp: Vec<[u32; 2]> = Vec::with_capacity(32);
-    let mut local = Local::new(
-        params.lambda,
-        area_scale(&faces, &alive, &sp, mp),
-        params.pow,
-        params.eps,
-    );
+    let mut local = Local::new();
     for c in h.collapses.iter().rev() {
         let (v, u) = (c.v, c.u);
         opp.clear();
@@ -656,17 +492,7 @@ pub(crate) fn embed(
             let taper = (TAPER_FROM / active.len() as f64).sqrt().min(1.0);
             let sweeps = ((params.level_sweeps as f64 * taper).round() as usize)
                 .max(params.level_sweeps.min(6));
-            local.c = global_sweeps(
-                sweeps,
-                &active,
-                &faces,
-                &alive,
-                &mut sp,
-                mp,
-                params.lambda,
-                params.pow,
-                params.eps,
-            );
+            global_sweeps(sweeps, &active, &faces, &alive, &mut sp, mp);
             next_level = active.len() as f64 * params.growth;
         }
     }
@@ -676,51 +502,13 @@ pub(crate) fn embed(
     if faces != orig || alive.iter().any(|&a| !a) {
         return Err("replaying the vertex splits did not restore the input connectivity".into());
     }
-    global_sweeps(
-        params.final_sweeps,
-        &active,
-        &faces,
-        &alive,
-        &mut sp,
-        mp,
-        params.lambda,
-        params.pow,
-        params.eps,
-    );
+    global_sweeps(params.final_sweeps, &active, &faces, &alive, &mut sp, mp);
     Ok(sp)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn conformal_gradient_matches_finite_differences() {
-        let (q2, q3) = (DVec2::new(1.0, 0.1), DVec2::new(-0.2, 0.9));
-        let (p2, p3) = (DVec3::new(1.0, 0.2, 0.1), DVec3::new(0.1, 1.3, -0.2));
-        let a2 = p2.cross(p3).length();
-        let q = DVec2::new(0.05, -0.03);
-        for pow in [1.0, 0.5, 0.375] {
-            let f =
-                |q1: DVec2| face_conformal(q1, q2, q3, p2, p3, a2, 0.8, 0.3, pow, 0.01).unwrap();
-            let g = f(q).1;
-            let h = 1e-6;
-            let gx = (f(q + DVec2::new(h, 0.0)).0 - f(q - DVec2::new(h, 0.0)).0) / (2.0 * h);
-            let gy = (f(q + DVec2::new(0.0, h)).0 - f(q - DVec2::new(0.0, h)).0) / (2.0 * h);
-            assert!(
-                (g.x - gx).abs() < 1e-5 * (1.0 + gx.abs()),
-                "{} vs {}",
-                g.x,
-                gx
-            );
-            assert!(
-                (g.y - gy).abs() < 1e-5 * (1.0 + gy.abs()),
-                "{} vs {}",
-                g.y,
-                gy
-            );
-        }
-    }
 
     #[test]
     fn stretch_gradient_matches_finite_differences() {

@@ -7,11 +7,9 @@
 //!    reverse. Each new vertex is placed inside the kernel of its ring (a point close to the
 //!    vertex it splits from, inside the sector it takes over, is always valid), so no face is
 //!    ever inverted. Every move afterwards is accepted only when all faces of the moved vertex
-//!    stay positively oriented. Moves lower a near-conformal energy of the map sphere -> M
-//!    (a concave power of the area-weighted MIPS energy, so that most faces keep their shape
-//!    and the distortion forced by protrusions stays on few faces, plus a barrier that keeps
-//!    the area ratio of compressed faces above about 1e-3); global flip-free sweeps (colour
-//!    classes in parallel) run each time the vertex count grows by 1.5x.
+//!    stay positively oriented. Moves lower the L2 stretch (Sander et al. 2001) of the map
+//!    sphere -> M, which keeps spherical areas roughly proportional to surface areas; global
+//!    flip-free sweeps (colour classes in parallel) run each time the vertex count grows by 1.5x.
 //! 3. The result is checked: zero flips, spherical areas summing to 4 pi, unit points.
 mod embed;
 mod simplify;
@@ -28,12 +26,6 @@ pub struct Distortion {
     pub area_ratio_median: f64,
     pub area_ratio_p99: f64,
     pub area_ratio_max: f64,
-    /// Anisotropy sigma1 / sigma2 (1 when conformal) of the affine map from each face of M to
-    /// its chord triangle on the sphere: quantiles over the faces.
-    pub anisotropy_median: f64,
-    pub anisotropy_p90: f64,
-    pub anisotropy_p99: f64,
-    pub anisotropy_max: f64,
 }
 
 /// M' : the vertices of M mapped onto the unit sphere, same connectivity.
@@ -91,7 +83,7 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
             "the spherical triangles cover an area of {total} instead of 4 pi = {four_pi}: the map is not one-to-one"
         )));
     }
-    let distortion = distortion(mesh, &points, &areas);
+    let distortion = distortion(mesh, &areas);
     Ok(SphereMap {
         points,
         flips,
@@ -99,23 +91,18 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
     })
 }
 
-/// Tuning hook for experiments:
-/// `SHRINKWRAP_SPHERE_PARAMS=level_sweeps,growth,final_sweeps,insert_iters[,lambda[,pow[,eps]]]`
-/// (default 20,1.5,8,4,6e-6,0.375,0.1; lambda < 0 selects the former L2 stretch energy).
-/// `SHRINKWRAP_SPHERE_TRACE=1` prints the stage timings.
+/// Tuning hook for experiments: `SHRINKWRAP_SPHERE_PARAMS=level_sweeps,growth,final_sweeps,insert_iters`
+/// (default 20,1.5,8,4). `SHRINKWRAP_SPHERE_TRACE=1` prints the stage timings.
 fn params_from_env() -> embed::Params {
     let mut p = embed::Params::default();
     if let Ok(s) = std::env::var("SHRINKWRAP_SPHERE_PARAMS") {
         let v: Vec<f64> = s.split(',').filter_map(|x| x.parse().ok()).collect();
-        if v.len() >= 4 {
+        if v.len() == 4 {
             p = embed::Params {
                 level_sweeps: v[0] as usize,
                 growth: v[1],
                 final_sweeps: v[2] as usize,
                 insert_iters: v[3] as usize,
-                lambda: v.get(4).copied().unwrap_or(p.lambda),
-                pow: v.get(5).copied().unwrap_or(p.pow),
-                eps: v.get(6).copied().unwrap_or(p.eps),
             };
         }
     }
@@ -135,26 +122,7 @@ pub fn spherical_areas(points: &[DVec3], faces: &[[u32; 3]]) -> Vec<f64> {
         .collect()
 }
 
-/// sigma1 / sigma2 of the affine map from the triangle p to the triangle q (in 3D):
-/// kappa = (s1/s2 + s2/s1) / 2 = sum_i cot(angle_i of p) |edge_i of q|^2 / (4 area of q).
-pub fn anisotropy(p: [DVec3; 3], q: [DVec3; 3]) -> f64 {
-    let aq2 = (q[1] - q[0]).cross(q[2] - q[0]).length();
-    let mut k = 0.0;
-    for i in 0..3 {
-        let (j, l) = ((i + 1) % 3, (i + 2) % 3);
-        let (u, v) = (p[j] - p[i], p[l] - p[i]);
-        let cot = u.dot(v) / u.cross(v).length();
-        k += cot * q[j].distance_squared(q[l]);
-    }
-    let k = (k / (2.0 * aq2)).max(1.0);
-    if k.is_finite() {
-        k + (k * k - 1.0).sqrt()
-    } else {
-        f64::INFINITY
-    }
-}
-
-fn distortion(mesh: &TriMesh, points: &[DVec3], sph: &[f64]) -> Distortion {
+fn distortion(mesh: &TriMesh, sph: &[f64]) -> Distortion {
     let surf: Vec<f64> = (0..mesh.faces.len()).map(|f| mesh.face_area(f)).collect();
     let ts: f64 = surf.iter().sum();
     let tp: f64 = sph.iter().sum();
@@ -164,22 +132,8 @@ fn distortion(mesh: &TriMesh, points: &[DVec3], sph: &[f64]) -> Distortion {
         .map(|(&s, &p)| (p / tp) / (s / ts).max(f64::MIN_POSITIVE))
         .collect();
     r.sort_by(|a, b| a.total_cmp(b));
-    let mut an: Vec<f64> = mesh
-        .faces
-        .iter()
-        .map(|&[a, b, c]| {
-            let ix = [a as usize, b as usize, c as usize];
-            anisotropy(ix.map(|i| mesh.positions[i]), ix.map(|i| points[i]))
-        })
-        .collect();
-    an.sort_by(|a, b| a.total_cmp(b));
-    let qa = |t: f64| an[((an.len() - 1) as f64 * t).round() as usize];
     let q = |t: f64| r[((r.len() - 1) as f64 * t).round() as usize];
     Distortion {
-        anisotropy_median: qa(0.5),
-        anisotropy_p90: qa(0.9),
-        anisotropy_p99: qa(0.99),
-        anisotropy_max: an[an.len() - 1],
         area_ratio_min: r[0],
         area_ratio_p1: q(0.01),
         area_ratio_median: q(0.5),
