@@ -30,16 +30,23 @@ fn stages(c: &mut Criterion) {
     let mut g = c.benchmark_group("stages");
     g.sample_size(10).measurement_time(Duration::from_secs(10));
     for (name, m) in inputs() {
-        g.bench_function(format!("parameterize/{name}"), |b| b.iter(|| sphere::parameterize(&m).unwrap()));
+        g.bench_function(format!("parameterize/{name}"), |b| {
+            b.iter(|| sphere::parameterize(&m).unwrap())
+        });
         let map = sphere::parameterize(&m).unwrap();
         g.bench_function(format!("base_mesh/{name}"), |b| {
             b.iter(|| base::build(&m, &map.points, &base::BaseOptions::default()))
         });
         let bm = base::build(&m, &map.points, &base::BaseOptions::default());
         let surfaces = Surfaces::new(&m, &map.points);
-        let opts = WrapOptions { levels: 5, ..Default::default() };
+        let opts = WrapOptions {
+            levels: 5,
+            ..Default::default()
+        };
         g.bench_function(format!("shrink_wrap_level5/{name}"), |b| {
-            b.iter(|| shrinkwrap::wrap::wrap(&CpuKernels, &surfaces, &bm, &opts, &|_, _, _| {}).unwrap())
+            b.iter(|| {
+                shrinkwrap::wrap::wrap(&CpuKernels, &surfaces, &bm, &opts, &|_, _, _| {}).unwrap()
+            })
         });
     }
     g.finish();

@@ -34,7 +34,12 @@ pub struct BaseOptions {
 
 impl Default for BaseOptions {
     fn default() -> Self {
-        Self { target_faces: None, cv_target: 0.1, max_faces: 128, min_cover: 0.7 }
+        Self {
+            target_faces: None,
+            cv_target: 0.1,
+            max_faces: 128,
+            min_cover: 0.7,
+        }
     }
 }
 
@@ -89,7 +94,12 @@ pub fn icosahedron() -> (Vec<DVec3>, Vec<[u32; 3]>) {
         [8, 6, 7],
         [9, 8, 1],
     ];
-    (v.iter().map(|p| DVec3::from_array(*p).normalize()).collect(), f)
+    (
+        v.iter()
+            .map(|p| DVec3::from_array(*p).normalize())
+            .collect(),
+        f,
+    )
 }
 
 #[inline]
@@ -110,7 +120,10 @@ fn face_adjacency(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
         .map(|face| {
             let mut a = [u32::MAX; 3];
             for k in 0..3 {
-                a[k] = by_edge.get(&(face[(k + 1) % 3], face[k])).copied().unwrap_or(u32::MAX);
+                a[k] = by_edge
+                    .get(&(face[(k + 1) % 3], face[k]))
+                    .copied()
+                    .unwrap_or(u32::MAX);
             }
             a
         })
@@ -166,10 +179,9 @@ struct Cells<'a> {
 impl Cells<'_> {
     fn assign(&mut self, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]]) {
         let dirs = &self.dirs;
-        self.cell
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(i, c)| *c = locate(dirs[i], (*c).min(faces.len() as u32 - 1), pts, faces, adj));
+        self.cell.par_iter_mut().enumerate().for_each(|(i, c)| {
+            *c = locate(dirs[i], (*c).min(faces.len() as u32 - 1), pts, faces, adj)
+        });
     }
 
     fn areas(&self, face_count: usize) -> Vec<f64> {
@@ -191,16 +203,30 @@ fn wrap_cover(on_m: &[DVec3], faces: &[[u32; 3]], area_m: f64) -> f64 {
 /// the sphere to M (the parameterization F); it is used to check that S0 wraps M: without a
 /// face count target, the base keeps growing while the cell areas vary too much or while S0
 /// covers less than `min_cover` of M's area (a base too coarse for the shape's protrusions).
-pub fn build(mesh: &TriMesh, sphere: &[DVec3], opts: &BaseOptions, eval: &dyn Fn(&[DVec3]) -> Vec<DVec3>) -> BaseMesh {
+pub fn build(
+    mesh: &TriMesh,
+    sphere: &[DVec3],
+    opts: &BaseOptions,
+    eval: &dyn Fn(&[DVec3]) -> Vec<DVec3>,
+) -> BaseMesh {
     let area_m = mesh.area();
     let (mut pts, mut faces) = icosahedron();
-    let weights: Vec<f64> = (0..mesh.faces.len()).into_par_iter().map(|f| mesh.face_area(f)).collect();
+    let weights: Vec<f64> = (0..mesh.faces.len())
+        .into_par_iter()
+        .map(|f| mesh.face_area(f))
+        .collect();
     let dirs: Vec<DVec3> = mesh
         .faces
         .par_iter()
-        .map(|&[a, b, c]| (sphere[a as usize] + sphere[b as usize] + sphere[c as usize]).normalize())
+        .map(|&[a, b, c]| {
+            (sphere[a as usize] + sphere[b as usize] + sphere[c as usize]).normalize()
+        })
         .collect();
-    let mut cells = Cells { cell: vec![0; dirs.len()], dirs, weights: &weights };
+    let mut cells = Cells {
+        cell: vec![0; dirs.len()],
+        dirs,
+        weights: &weights,
+    };
     let mut adj = face_adjacency(&faces);
     cells.assign(&pts, &faces, &adj);
     let mut splits = 0;
@@ -217,7 +243,13 @@ pub fn build(mesh: &TriMesh, sphere: &[DVec3], opts: &BaseOptions, eval: &dyn Fn
             None => wrap_cover(&on_m, &faces, area_m) < opts.min_cover,
         };
         if !want_more {
-            return BaseMesh { sphere: pts, faces, cell_area_cv: cv, splits, relax_steps };
+            return BaseMesh {
+                sphere: pts,
+                faces,
+                cell_area_cv: cv,
+                splits,
+                relax_steps,
+            };
         }
         let budget = match opts.target_faces {
             Some(t) => t.saturating_sub(faces.len()) / 2,
@@ -240,7 +272,12 @@ pub fn build(mesh: &TriMesh, sphere: &[DVec3], opts: &BaseOptions, eval: &dyn Fn
 
 /// Density-weighted umbrella relaxation of C on the sphere until the vertices settle.
 /// Returns the number of steps taken.
-fn relax_round(pts: &mut [DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]], cells: &mut Cells) -> usize {
+fn relax_round(
+    pts: &mut [DVec3],
+    faces: &[[u32; 3]],
+    adj: &[[u32; 3]],
+    cells: &mut Cells,
+) -> usize {
     let topo = Topology::new(pts.len(), faces);
     let mut vf: Vec<Vec<u32>> = vec![Vec::new(); pts.len()];
     for (f, face) in faces.iter().enumerate() {
@@ -252,7 +289,10 @@ fn relax_round(pts: &mut [DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]], cells: &
     for step in 0..STEPS {
         let areas = cells.areas(faces.len());
         let mean = areas.iter().sum::<f64>() / areas.len() as f64;
-        let density: Vec<f64> = vf.iter().map(|fs| fs.iter().map(|&f| areas[f as usize]).sum()).collect();
+        let density: Vec<f64> = vf
+            .iter()
+            .map(|fs| fs.iter().map(|&f| areas[f as usize]).sum())
+            .collect();
         let alpha = 0.5 * (1.0 - step as f64 / STEPS as f64).max(0.1);
         let old = pts.to_vec();
         // M-area per unit sphere area of each cell (a cell with no samples still wants to grow).
@@ -286,7 +326,10 @@ fn relax_round(pts: &mut [DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]], cells: &
             for &f in &vf[v] {
                 let face = faces[f as usize];
                 let k = face.iter().position(|&x| x as usize == v).unwrap_or(0);
-                let (b, cc) = (old[face[(k + 1) % 3] as usize], old[face[(k + 2) % 3] as usize]);
+                let (b, cc) = (
+                    old[face[(k + 1) % 3] as usize],
+                    old[face[(k + 2) % 3] as usize],
+                );
                 let n = (b - old[v]).cross(cc - old[v]).normalize_or_zero();
                 let da = 0.5 * n.cross(cc - b) * rho[f as usize];
                 g += (areas[f as usize] - mean) * da;
@@ -309,7 +352,9 @@ fn relax_round(pts: &mut [DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]], cells: &
             let bad: Vec<usize> = faces
                 .iter()
                 .enumerate()
-                .filter(|(_, f)| det(pts[f[0] as usize], pts[f[1] as usize], pts[f[2] as usize]) <= 0.0)
+                .filter(|(_, f)| {
+                    det(pts[f[0] as usize], pts[f[1] as usize], pts[f[2] as usize]) <= 0.0
+                })
                 .map(|(i, _)| i)
                 .collect();
             if bad.is_empty() {
@@ -332,7 +377,12 @@ fn relax_round(pts: &mut [DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]], cells: &
 /// Split up to `budget` edges with the largest summed area of their two cells (the paper's
 /// rule), no cell twice. The new vertex is the spherical midpoint; both cells are bisected.
 /// Returns splits made.
-fn split_largest(pts: &mut Vec<DVec3>, faces: &mut Vec<[u32; 3]>, areas: &[f64], budget: usize) -> usize {
+fn split_largest(
+    pts: &mut Vec<DVec3>,
+    faces: &mut Vec<[u32; 3]>,
+    areas: &[f64],
+    budget: usize,
+) -> usize {
     let mut by_edge: HashMap<(u32, u32), u32> = HashMap::new();
     for (f, face) in faces.iter().enumerate() {
         for k in 0..3 {
@@ -365,7 +415,9 @@ fn split_largest(pts: &mut Vec<DVec3>, faces: &mut Vec<[u32; 3]>, areas: &[f64],
         for (face_id, from, to) in [(f, a, b), (g, b, a)] {
             // Face (from, to, x) becomes (from, m, x) and a new face (m, to, x).
             let face = faces[face_id as usize];
-            let k = (0..3).find(|&k| face[k] == from && face[(k + 1) % 3] == to).unwrap_or(0);
+            let k = (0..3)
+                .find(|&k| face[k] == from && face[(k + 1) % 3] == to)
+                .unwrap_or(0);
             let x = face[(k + 2) % 3];
             faces[face_id as usize] = [from, m, x];
             faces.push([m, to, x]);

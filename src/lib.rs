@@ -13,11 +13,11 @@
 //! - [`metrics`]: distances and shape statistics of the result.
 
 pub mod base;
-pub mod shapes;
 pub mod error;
 pub mod kernels;
 pub mod mesh;
 pub mod remesh;
+pub mod shapes;
 
 pub mod metrics;
 pub mod sphere;

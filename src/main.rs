@@ -11,7 +11,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 #[derive(Parser)]
-#[command(name = "shrinkwrap", version, about = "Remesh closed genus-0 triangle meshes into meshes with subdivision connectivity (Kobbelt et al. 1999, shrink wrapping)")]
+#[command(
+    name = "shrinkwrap",
+    version,
+    about = "Remesh closed genus-0 triangle meshes into meshes with subdivision connectivity (Kobbelt et al. 1999, shrink wrapping)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -67,29 +71,53 @@ fn main() {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Remesh { input, output, hierarchy, common } => {
+        Command::Remesh {
+            input,
+            output,
+            hierarchy,
+            common,
+        } => {
             check_output_ext(&output)?;
             refuse_overwrite(&input, &output)?;
             let loaded = io::read_mesh(&input)?;
             let notes = loaded.notes;
             let result = run_remesh(loaded.mesh, &common, notes)?;
-            write_outputs(&result, &output, hierarchy.as_deref(), common.report.as_deref(), &input)?;
+            write_outputs(
+                &result,
+                &output,
+                hierarchy.as_deref(),
+                common.report.as_deref(),
+                &input,
+            )?;
             if !common.quiet {
                 print_summary(&result, &output);
             }
         }
         Command::Demo { out, common } => {
-            std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("cannot create {}", out.display()))?;
             let shape = shrinkwrap::shapes::demo_shape();
             let input = out.join("input.obj");
             io::write_mesh(&input, &shape)?;
             let result = run_remesh(shape, &common, vec![])?;
-            let report = common.report.clone().unwrap_or_else(|| out.join("report.json"));
+            let report = common
+                .report
+                .clone()
+                .unwrap_or_else(|| out.join("report.json"));
             let output = out.join("remeshed.obj");
-            write_outputs(&result, &output, Some(&out.join("hierarchy")), Some(&report), &input)?;
+            write_outputs(
+                &result,
+                &output,
+                Some(&out.join("hierarchy")),
+                Some(&report),
+                &input,
+            )?;
             if !common.quiet {
                 print_summary(&result, &output);
-                eprintln!("wrote {}/{{input.obj, remeshed.obj, report.json, hierarchy/}}", out.display());
+                eprintln!(
+                    "wrote {}/{{input.obj, remeshed.obj, report.json, hierarchy/}}",
+                    out.display()
+                );
             }
         }
     }
@@ -97,7 +125,12 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn check_output_ext(output: &Path) -> Result<()> {
-    match output.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+    match output
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .as_deref()
+    {
         Some("obj" | "ply") => Ok(()),
         _ => bail!("output {} must end in .obj or .ply", output.display()),
     }
@@ -106,7 +139,10 @@ fn check_output_ext(output: &Path) -> Result<()> {
 fn refuse_overwrite(input: &Path, output: &Path) -> Result<()> {
     if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize()) {
         if a == b {
-            bail!("output {} is the input file; choose another output name", output.display());
+            bail!(
+                "output {} is the input file; choose another output name",
+                output.display()
+            );
         }
     }
     Ok(())
@@ -133,7 +169,10 @@ struct Bars {
 
 impl Bars {
     fn new(enabled: bool) -> Self {
-        Self { enabled, current: Mutex::new(None) }
+        Self {
+            enabled,
+            current: Mutex::new(None),
+        }
     }
     fn update(&self, stage: &str, done: usize, total: usize) {
         if !self.enabled {
@@ -159,7 +198,12 @@ impl Bars {
         }
     }
     fn finish(&self) {
-        if let Some((_, b)) = self.current.lock().unwrap_or_else(|e| e.into_inner()).take() {
+        if let Some((_, b)) = self
+            .current
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+        {
             b.finish_and_clear();
         }
     }
@@ -171,8 +215,14 @@ fn write_param(path: &Path, result: &Remeshed) -> Result<()> {
     let param = result.param();
     io::write_atomically(path, |w: &mut dyn Write| {
         writeln!(w, "# shrinkwrap parameterization 1")?;
-        writeln!(w, "# for each vertex of the finest level, in order: base_face b0 b1 b2")?;
-        writeln!(w, "# (barycentric coordinates of the vertex in face base_face of level_0)")?;
+        writeln!(
+            w,
+            "# for each vertex of the finest level, in order: base_face b0 b1 b2"
+        )?;
+        writeln!(
+            w,
+            "# (barycentric coordinates of the vertex in face base_face of level_0)"
+        )?;
         writeln!(w, "vertices {} base_faces {}", param.len(), base_faces)?;
         for c in param {
             writeln!(w, "{} {} {} {}", c.face, c.bary[0], c.bary[1], c.bary[2])?;
@@ -182,7 +232,13 @@ fn write_param(path: &Path, result: &Remeshed) -> Result<()> {
     Ok(())
 }
 
-fn write_outputs(result: &Remeshed, output: &Path, hierarchy: Option<&Path>, report: Option<&Path>, input: &Path) -> Result<()> {
+fn write_outputs(
+    result: &Remeshed,
+    output: &Path,
+    hierarchy: Option<&Path>,
+    report: Option<&Path>,
+    input: &Path,
+) -> Result<()> {
     if let Some(dir) = hierarchy {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         for (k, level) in result.hierarchy.levels.iter().enumerate() {
@@ -214,7 +270,13 @@ fn print_summary(result: &Remeshed, output: &Path) {
     }
     eprintln!(
         "input {} vertices / {} faces -> base {} faces -> level {}: {} vertices / {} faces ({})",
-        s.input_vertices, s.input_faces, s.base_faces, s.levels, s.output_vertices, s.output_faces, output.display()
+        s.input_vertices,
+        s.input_faces,
+        s.base_faces,
+        s.levels,
+        s.output_vertices,
+        s.output_faces,
+        output.display()
     );
     if let Some(d) = &s.distances {
         eprintln!(
@@ -225,7 +287,13 @@ fn print_summary(result: &Remeshed, output: &Path) {
     }
     eprintln!(
         "min angle: min {:.1}° 1st percentile {:.1}° mean {:.1}°; {} under 5°; {} folded edges; patch area CV {:.3}; sphere flips {}",
-        s.angles.min_deg, s.angles.p1_deg, s.angles.mean_deg, s.angles.below_5deg, s.folded_edges, s.patch_area_cv, s.sphere_flips
+        s.angles.min_deg,
+        s.angles.p1_deg,
+        s.angles.mean_deg,
+        s.angles.below_5deg,
+        s.folded_edges,
+        s.patch_area_cv,
+        s.sphere_flips
     );
     let t = &s.seconds;
     eprintln!(

@@ -3,8 +3,8 @@
 
 use crate::base::{self, BaseOptions};
 use crate::kernels::Kernels;
-use crate::metrics::{self, AngleStats, Distances};
 use crate::mesh::validate;
+use crate::metrics::{self, AngleStats, Distances};
 use crate::sphere::{self, Distortion};
 use crate::subdivide::BaseCoord;
 use crate::wrap::{self, Hierarchy, LevelStats, Progress, Surfaces, WrapOptions};
@@ -71,7 +71,10 @@ pub struct Remeshed {
 impl Remeshed {
     /// The finest level S_m.
     pub fn finest(&self) -> &TriMesh {
-        self.hierarchy.levels.last().expect("the hierarchy has level 0")
+        self.hierarchy
+            .levels
+            .last()
+            .expect("the hierarchy has level 0")
     }
     /// Base face and barycentric coordinates of every vertex of S_m.
     pub fn param(&self) -> &[BaseCoord] {
@@ -80,7 +83,12 @@ impl Remeshed {
 }
 
 /// Remesh `mesh` (validated first; safe repairs are noted in the summary).
-pub fn remesh(mesh: TriMesh, opts: &Options, kernels: &dyn Kernels, progress: Progress) -> Result<Remeshed> {
+pub fn remesh(
+    mesh: TriMesh,
+    opts: &Options,
+    kernels: &dyn Kernels,
+    progress: Progress,
+) -> Result<Remeshed> {
     if opts.wrap.levels > 10 {
         return Err(Error::InvalidOption(format!(
             "--levels {} is too many: level 10 already has 4^10 = 1048576 faces per base face",
@@ -106,14 +114,19 @@ pub fn remesh(mesh: TriMesh, opts: &Options, kernels: &dyn Kernels, progress: Pr
     progress("sphere parameterization", 0, 1);
     let map = sphere::parameterize(&mesh)?;
     if map.flips > 0 {
-        return Err(Error::Parameterization(format!("{} flipped triangles on the sphere", map.flips)));
+        return Err(Error::Parameterization(format!(
+            "{} flipped triangles on the sphere",
+            map.flips
+        )));
     }
     timings.parameterize = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     progress("base mesh", 0, 1);
     let surfaces = Surfaces::new(&mesh, &map.points);
-    let base = base::build(&mesh, &map.points, &opts.base, &|pts| surfaces.evaluate(kernels, pts));
+    let base = base::build(&mesh, &map.points, &opts.base, &|pts| {
+        surfaces.evaluate(kernels, pts)
+    });
     timings.base_mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
@@ -128,9 +141,15 @@ pub fn remesh(mesh: TriMesh, opts: &Options, kernels: &dyn Kernels, progress: Pr
     let folded_edges = metrics::folded_edges(finest, -0.5);
     let patch_area_cv = patch_area_cv(finest, base.faces.len());
     timings.metrics = t.elapsed().as_secs_f64();
-    let fallbacks: usize = hierarchy.stats.iter().map(|s| s.split_fallbacks + s.relax_fallbacks).sum();
+    let fallbacks: usize = hierarchy
+        .stats
+        .iter()
+        .map(|s| s.split_fallbacks + s.relax_fallbacks)
+        .sum();
     if fallbacks > 0 {
-        notes.push(format!("{fallbacks} projections fell back to the sphere domain or kept their position"));
+        notes.push(format!(
+            "{fallbacks} projections fell back to the sphere domain or kept their position"
+        ));
     }
     let summary = Summary {
         input_vertices,
@@ -152,7 +171,11 @@ pub fn remesh(mesh: TriMesh, opts: &Options, kernels: &dyn Kernels, progress: Pr
         seconds: timings,
         notes,
     };
-    Ok(Remeshed { input: mesh, hierarchy, summary })
+    Ok(Remeshed {
+        input: mesh,
+        hierarchy,
+        summary,
+    })
 }
 
 /// Coefficient of variation of the areas of the base patches of a level (faces 4^k·i ..

@@ -34,7 +34,10 @@ pub fn split(vertex_count: usize, faces: &[[u32; 3]]) -> Split {
         fine.push([ca, bc, c]);
         fine.push([ab, bc, ca]);
     }
-    Split { faces: fine, edges: topo.edges }
+    Split {
+        faces: fine,
+        edges: topo.edges,
+    }
 }
 
 /// Where a vertex of the hierarchy sits in the base mesh.
@@ -63,7 +66,10 @@ impl BaseParam {
                 if vertices[v as usize].is_none() {
                     let mut bary = [0.0; 3];
                     bary[k] = 1.0;
-                    vertices[v as usize] = Some(BaseCoord { face: f as u32, bary });
+                    vertices[v as usize] = Some(BaseCoord {
+                        face: f as u32,
+                        bary,
+                    });
                 }
             }
         }
@@ -71,7 +77,12 @@ impl BaseParam {
         Self {
             vertices: vertices
                 .into_iter()
-                .map(|c| c.unwrap_or(BaseCoord { face: 0, bary: [1.0, 0.0, 0.0] }))
+                .map(|c| {
+                    c.unwrap_or(BaseCoord {
+                        face: 0,
+                        bary: [1.0, 0.0, 0.0],
+                    })
+                })
                 .collect(),
             corners: vec![id; faces.len()],
             level: 0,
@@ -83,10 +94,22 @@ impl BaseParam {
     pub fn refine(&self, coarse_faces: &[[u32; 3]], split: &Split) -> Self {
         let v0 = self.vertices.len();
         let mut vertices = self.vertices.clone();
-        vertices.resize(v0 + split.edges.len(), BaseCoord { face: 0, bary: [0.0; 3] });
+        vertices.resize(
+            v0 + split.edges.len(),
+            BaseCoord {
+                face: 0,
+                bary: [0.0; 3],
+            },
+        );
         let mut done = vec![false; split.edges.len()];
         let mut corners = Vec::with_capacity(coarse_faces.len() * 4);
-        let mid = |p: [f64; 3], q: [f64; 3]| [0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1]), 0.5 * (p[2] + q[2])];
+        let mid = |p: [f64; 3], q: [f64; 3]| {
+            [
+                0.5 * (p[0] + q[0]),
+                0.5 * (p[1] + q[1]),
+                0.5 * (p[2] + q[2]),
+            ]
+        };
         for (f, _) in coarse_faces.iter().enumerate() {
             let [a, b, c] = self.corners[f];
             let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
@@ -97,7 +120,10 @@ impl BaseParam {
                 let e = vid as usize - v0;
                 if !done[e] {
                     done[e] = true;
-                    vertices[vid as usize] = BaseCoord { face: base_face, bary };
+                    vertices[vid as usize] = BaseCoord {
+                        face: base_face,
+                        bary,
+                    };
                 }
             }
             corners.push([a, ab, ca]);
@@ -105,6 +131,10 @@ impl BaseParam {
             corners.push([ca, bc, c]);
             corners.push([ab, bc, ca]);
         }
-        Self { vertices, corners, level: self.level + 1 }
+        Self {
+            vertices,
+            corners,
+            level: self.level + 1,
+        }
     }
 }

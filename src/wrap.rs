@@ -124,19 +124,38 @@ pub struct Surfaces {
 
 impl Surfaces {
     pub fn new(mesh: &TriMesh, sphere: &[DVec3]) -> Self {
-        let surface: Vec<Vec4> = mesh.positions.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0]).collect();
-        let sphere4: Vec<Vec4> = sphere.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0]).collect();
+        let surface: Vec<Vec4> = mesh
+            .positions
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+            .collect();
+        let sphere4: Vec<Vec4> = sphere
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+            .collect();
         let (surface_bvh, sphere_bvh) = rayon::join(
             || MeshBvh::new(surface.clone(), &mesh.faces),
             || MeshBvh::new(sphere4, &mesh.faces),
         );
-        let normals = mesh.vertex_normals().iter().map(|n| [n.x as f32, n.y as f32, n.z as f32, 0.0]).collect();
-        Self { surface, surface_bvh, sphere_bvh, normals }
+        let normals = mesh
+            .vertex_normals()
+            .iter()
+            .map(|n| [n.x as f32, n.y as f32, n.z as f32, 0.0])
+            .collect();
+        Self {
+            surface,
+            surface_bvh,
+            sphere_bvh,
+            normals,
+        }
     }
 
     /// F at points of the sphere, as positions on M (f64, for the base mesh stage).
     pub fn evaluate(&self, kernels: &dyn Kernels, pts: &[DVec3]) -> Vec<DVec3> {
-        let q: Vec<Vec4> = pts.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0]).collect();
+        let q: Vec<Vec4> = pts
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+            .collect();
         kernels
             .sphere_eval(&q, &self.sphere_bvh, &self.surface)
             .iter()
@@ -150,7 +169,9 @@ impl Surfaces {
         let f = self.surface_bvh.faces[p.face as usize];
         let n = &self.normals;
         let (u, v) = (p.uv[0], p.uv[1]);
-        let q = v3(n[f[0] as usize]) * (1.0 - u - v) + v3(n[f[1] as usize]) * u + v3(n[f[2] as usize]) * v;
+        let q = v3(n[f[0] as usize]) * (1.0 - u - v)
+            + v3(n[f[1] as usize]) * u
+            + v3(n[f[2] as usize]) * v;
         q.normalize_or_zero()
     }
 
@@ -160,7 +181,9 @@ impl Surfaces {
         let f = self.sphere_bvh.faces[p.face as usize];
         let s = &self.sphere_bvh.vertices;
         let (u, v) = (p.uv[0], p.uv[1]);
-        let q = v3(s[f[0] as usize]) * (1.0 - u - v) + v3(s[f[1] as usize]) * u + v3(s[f[2] as usize]) * v;
+        let q = v3(s[f[0] as usize]) * (1.0 - u - v)
+            + v3(s[f[1] as usize]) * u
+            + v3(s[f[2] as usize]) * v;
         v4(q.normalize())
     }
 }
@@ -192,18 +215,31 @@ impl Level {
     fn new(faces: Vec<[u32; 3]>, points: Vec<SurfacePoint>, pre: Vec<Vec4>) -> Self {
         let topo = Topology::new(points.len(), &faces);
         let fan = topo.fan(&faces);
-        Self { faces, topo, fan, points, pre }
+        Self {
+            faces,
+            topo,
+            fan,
+            points,
+            pre,
+        }
     }
 
     fn positions(&self) -> Vec<Vec4> {
-        self.points.iter().map(|p| [p.pos[0], p.pos[1], p.pos[2], 0.0]).collect()
+        self.points
+            .iter()
+            .map(|p| [p.pos[0], p.pos[1], p.pos[2], 0.0])
+            .collect()
     }
 
     /// Area-weighted vertex normals of the level itself.
     fn normals(&self) -> Vec<Vec4> {
         let mut n = vec![Vec3::ZERO; self.points.len()];
         for &[a, b, c] in &self.faces {
-            let (pa, pb, pc) = (pos(&self.points[a as usize]), pos(&self.points[b as usize]), pos(&self.points[c as usize]));
+            let (pa, pb, pc) = (
+                pos(&self.points[a as usize]),
+                pos(&self.points[b as usize]),
+                pos(&self.points[c as usize]),
+            );
             let fnrm = (pb - pa).cross(pc - pa);
             n[a as usize] += fnrm;
             n[b as usize] += fnrm;
@@ -214,7 +250,10 @@ impl Level {
 
     fn mesh(&self) -> TriMesh {
         TriMesh::new(
-            self.points.iter().map(|p| DVec3::new(p.pos[0] as f64, p.pos[1] as f64, p.pos[2] as f64)).collect(),
+            self.points
+                .iter()
+                .map(|p| DVec3::new(p.pos[0] as f64, p.pos[1] as f64, p.pos[2] as f64))
+                .collect(),
             self.faces.clone(),
         )
     }
@@ -230,7 +269,11 @@ pub fn wrap(
 ) -> Result<Hierarchy> {
     let t0 = Instant::now();
     // S0 = F(C).
-    let pre: Vec<Vec4> = base.sphere.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0]).collect();
+    let pre: Vec<Vec4> = base
+        .sphere
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+        .collect();
     let points = kernels.sphere_eval(&pre, &surfaces.sphere_bvh, &surfaces.surface);
     if let Some(i) = points.iter().position(|p| p.hit == 0) {
         return Err(Error::Pipeline {
@@ -257,7 +300,8 @@ pub fn wrap(
     for k in 1..=opts.levels {
         let t = Instant::now();
         let split = subdivide::split(level.points.len(), &level.faces);
-        let (mid, consistent_fraction, split_fallbacks) = place_midpoints(kernels, surfaces, &level, &split.edges);
+        let (mid, consistent_fraction, split_fallbacks) =
+            place_midpoints(kernels, surfaces, &level, &split.edges);
         if domain == Domain::Sphere && consistent_fraction >= opts.switch_fraction {
             domain = Domain::Surface;
         }
@@ -290,13 +334,21 @@ pub fn wrap(
             faces: level.faces.len(),
             domain,
             consistent_fraction: Some(consistent_fraction),
-            split_fallbacks: if domain == Domain::Surface { split_fallbacks } else { 0 },
+            split_fallbacks: if domain == Domain::Surface {
+                split_fallbacks
+            } else {
+                0
+            },
             relax_fallbacks,
             seconds: t.elapsed().as_secs_f64(),
         });
         progress("shrink wrap", k as usize, opts.levels as usize);
     }
-    Ok(Hierarchy { levels, param, stats })
+    Ok(Hierarchy {
+        levels,
+        param,
+        stats,
+    })
 }
 
 /// For each edge: F's midpoint, and P's midpoint if it is consistent; with the fraction of
@@ -318,15 +370,25 @@ fn place_midpoints(
         .map(|&[a, b]| v4((v3(level.pre[a as usize]) + v3(level.pre[b as usize])).normalize()))
         .collect();
     let by_f = kernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface);
-    let normals: Vec<Vec3> = level.points.par_iter().map(|p| surfaces.normal_at(p)).collect();
+    let normals: Vec<Vec3> = level
+        .points
+        .par_iter()
+        .map(|p| surfaces.normal_at(p))
+        .collect();
     let rays: Vec<ProjectRay> = edges
         .par_iter()
         .map(|&[a, b]| {
-            let (pa, pb) = (pos(&level.points[a as usize]), pos(&level.points[b as usize]));
+            let (pa, pb) = (
+                pos(&level.points[a as usize]),
+                pos(&level.points[b as usize]),
+            );
             let m = (pa + pb) * 0.5;
             let n = (normals[a as usize] + normals[b as usize]).normalize_or_zero();
             let len = (pb - pa).length();
-            ProjectRay { origin: [m.x, m.y, m.z, 0.5 * len], dir: v4(n) }
+            ProjectRay {
+                origin: [m.x, m.y, m.z, 0.5 * len],
+                dir: v4(n),
+            }
         })
         .collect();
     let by_p = kernels.project(&rays, &surfaces.surface_bvh);
@@ -335,19 +397,30 @@ fn place_midpoints(
         .enumerate()
         .map(|(e, &[a, b])| {
             let (f, p) = (by_f[e], by_p[e]);
-            let (pa, pb) = (pos(&level.points[a as usize]), pos(&level.points[b as usize]));
+            let (pa, pb) = (
+                pos(&level.points[a as usize]),
+                pos(&level.points[b as usize]),
+            );
             let len = (pb - pa).length();
             let h = pos(&p);
             let ok = p.hit == 1
                 && normals[a as usize].dot(normals[b as usize]) > 0.0
                 && (h - pa).length() <= len
                 && (h - pb).length() <= len;
-            let f = if f.hit == 1 { f } else { level.points[a as usize] };
+            let f = if f.hit == 1 {
+                f
+            } else {
+                level.points[a as usize]
+            };
             (f, ok.then_some(p))
         })
         .collect();
     let good = out.iter().filter(|m| m.1.is_some()).count();
-    let frac = if edges.is_empty() { 1.0 } else { good as f64 / edges.len() as f64 };
+    let frac = if edges.is_empty() {
+        1.0
+    } else {
+        good as f64 / edges.len() as f64
+    };
     (out, frac, edges.len() - good)
 }
 
@@ -358,7 +431,11 @@ fn flipped_on_sphere(level: &Level, pre: &[Vec4]) -> Vec<usize> {
         .par_iter()
         .enumerate()
         .filter(|(_, f)| {
-            let (a, b, c) = (v3(pre[f[0] as usize]), v3(pre[f[1] as usize]), v3(pre[f[2] as usize]));
+            let (a, b, c) = (
+                v3(pre[f[0] as usize]),
+                v3(pre[f[1] as usize]),
+                v3(pre[f[2] as usize]),
+            );
             (b - a).cross(c - a).dot(a + b + c) <= 0.0
         })
         .map(|(i, _)| i)
@@ -376,10 +453,25 @@ fn sphere_step(
 ) -> (Vec<Vec4>, Vec<SurfacePoint>) {
     let n = level.points.len();
     let mut moved = Vec::new();
-    let params = RelaxParams { vertex_count: n as u32, mode: MODE_SPHERE, alpha, shape: 0.0 };
+    let params = RelaxParams {
+        vertex_count: n as u32,
+        mode: MODE_SPHERE,
+        alpha,
+        shape: 0.0,
+    };
     let positions = level.positions();
     let normals = level.normals();
-    kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &level.fan, &positions, &level.pre, density, &normals, &mut moved);
+    kernels.relax(
+        &params,
+        &level.topo.ring_offsets,
+        &level.topo.ring,
+        &level.fan,
+        &positions,
+        &level.pre,
+        density,
+        &normals,
+        &mut moved,
+    );
     let mut evaluated = kernels.sphere_eval(&moved, &surfaces.sphere_bvh, &surfaces.surface);
     for f in flipped_on_sphere(level, &moved) {
         for &v in &level.faces[f] {
@@ -391,12 +483,22 @@ fn sphere_step(
 
 /// Sphere-domain relaxation (Sect. 7): umbrella steps on the pre-images with weights measured
 /// on M, then p = F(p'). Returns the number of rejected moves.
-fn relax_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, steps: u32) -> usize {
+fn relax_sphere(
+    kernels: &dyn Kernels,
+    surfaces: &Surfaces,
+    level: &mut Level,
+    steps: u32,
+) -> usize {
     let mut density = Vec::new();
     let mut rejected = 0;
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
-        kernels.density(&level.topo.ring_offsets, &level.topo.ring, &level.positions(), &mut density);
+        kernels.density(
+            &level.topo.ring_offsets,
+            &level.topo.ring,
+            &level.positions(),
+            &mut density,
+        );
         let (moved, evaluated) = sphere_step(kernels, surfaces, level, &density, alpha);
         for v in 0..level.points.len() {
             if evaluated[v].hit == 0 {
@@ -414,7 +516,12 @@ fn relax_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, s
 /// along M's normal there. A vertex whose projection misses or jumps takes the sphere-domain
 /// step instead; a move that would turn a face of S against M is undone. Returns the number of
 /// vertices that fell back (to the sphere step, or to staying put).
-fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, opts: &WrapOptions) -> usize {
+fn relax_surface(
+    kernels: &dyn Kernels,
+    surfaces: &Surfaces,
+    level: &mut Level,
+    opts: &WrapOptions,
+) -> usize {
     let n = level.points.len();
     let steps = opts.surface_steps;
     let mut density = Vec::new();
@@ -425,29 +532,62 @@ fn relax_surface(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, 
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         let positions = level.positions();
-        let normals: Vec<Vec4> = level.points.par_iter().map(|p| v4(surfaces.normal_at(p))).collect();
+        let normals: Vec<Vec4> = level
+            .points
+            .par_iter()
+            .map(|p| v4(surfaces.normal_at(p)))
+            .collect();
         let own_normals = level.normals();
-        kernels.density(&level.topo.ring_offsets, &level.topo.ring, &positions, &mut density);
-        let params = RelaxParams { vertex_count: n as u32, mode: MODE_SURFACE, alpha, shape: opts.surface_shape };
-        kernels.relax(&params, &level.topo.ring_offsets, &level.topo.ring, &level.fan, &positions, &level.pre, &density, &own_normals, &mut moved);
+        kernels.density(
+            &level.topo.ring_offsets,
+            &level.topo.ring,
+            &positions,
+            &mut density,
+        );
+        let params = RelaxParams {
+            vertex_count: n as u32,
+            mode: MODE_SURFACE,
+            alpha,
+            shape: opts.surface_shape,
+        };
+        kernels.relax(
+            &params,
+            &level.topo.ring_offsets,
+            &level.topo.ring,
+            &level.fan,
+            &positions,
+            &level.pre,
+            &density,
+            &own_normals,
+            &mut moved,
+        );
         // A relaxed vertex may move at most half its average edge length along the normal.
         let rays: Vec<ProjectRay> = (0..n)
             .into_par_iter()
             .map(|v| {
                 let m = moved[v];
-                ProjectRay { origin: [m[0], m[1], m[2], 0.5 * density[v].max(1e-12)], dir: normals[v] }
+                ProjectRay {
+                    origin: [m[0], m[1], m[2], 0.5 * density[v].max(1e-12)],
+                    dir: normals[v],
+                }
             })
             .collect();
         let hits = kernels.project(&rays, &surfaces.surface_bvh);
         let missed: Vec<usize> = (0..n)
-            .filter(|&v| hits[v].hit == 0 || (pos(&hits[v]) - v3(anchor[v])).length() > leash * density[v])
+            .filter(|&v| {
+                hits[v].hit == 0 || (pos(&hits[v]) - v3(anchor[v])).length() > leash * density[v]
+            })
             .collect();
         let mut candidate: Vec<SurfacePoint> = hits;
         let mut stayed = vec![false; n];
         if !missed.is_empty() {
             let (_, by_sphere) = sphere_step(kernels, surfaces, level, &density, alpha);
             for &v in &missed {
-                candidate[v] = if by_sphere[v].hit == 1 { by_sphere[v] } else { level.points[v] };
+                candidate[v] = if by_sphere[v].hit == 1 {
+                    by_sphere[v]
+                } else {
+                    level.points[v]
+                };
                 stayed[v] = by_sphere[v].hit == 0;
             }
         }
@@ -485,7 +625,12 @@ fn facing(surfaces: &Surfaces, f: [u32; 3], p: &[SurfacePoint]) -> f32 {
 }
 
 /// Faces that the move from `before` to `after` turns against M (facing was positive, is not).
-fn new_folds(surfaces: &Surfaces, faces: &[[u32; 3]], before: &[SurfacePoint], after: &[SurfacePoint]) -> Vec<usize> {
+fn new_folds(
+    surfaces: &Surfaces,
+    faces: &[[u32; 3]],
+    before: &[SurfacePoint],
+    after: &[SurfacePoint],
+) -> Vec<usize> {
     faces
         .par_iter()
         .enumerate()
@@ -500,12 +645,22 @@ fn new_folds(surfaces: &Surfaces, faces: &[[u32; 3]], before: &[SurfacePoint], a
 /// in 3D, the faces around the tip of a protrusion grow more regular as the tip is pulled
 /// down, and the optimisation would shave protrusions off. Infinite when a face would turn
 /// over.
-fn vertex_energy(p: Vec3, n: Vec3, fan: &[[u32; 2]], ring: &[u32], points: &[SurfacePoint], target: f32) -> f32 {
+fn vertex_energy(
+    p: Vec3,
+    n: Vec3,
+    fan: &[[u32; 2]],
+    ring: &[u32],
+    points: &[SurfacePoint],
+    target: f32,
+) -> f32 {
     const INV_4_SQRT3: f32 = 0.144_337_57;
     let flat = |d: Vec3| d - n * n.dot(d);
     let mut e = 0.0f32;
     for &[x, y] in fan {
-        let (a, b) = (flat(pos(&points[x as usize]) - p), flat(pos(&points[y as usize]) - p));
+        let (a, b) = (
+            flat(pos(&points[x as usize]) - p),
+            flat(pos(&points[y as usize]) - p),
+        );
         let area2 = a.cross(b).dot(n);
         if area2 <= 0.0 {
             return f32::INFINITY;
@@ -551,13 +706,21 @@ fn colour_classes(topo: &Topology, n: usize) -> Vec<Vec<u32>> {
 /// are processed in turn (Jacobi inside a class, so it maps to one dispatch per class), and
 /// a vertex's step shrinks when nothing improves. Moves are exact points of M and cannot fold
 /// a face, since folds have infinite energy. Returns the number of accepted moves.
-fn optimize_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, sweeps: u32) -> usize {
+fn optimize_sphere(
+    kernels: &dyn Kernels,
+    surfaces: &Surfaces,
+    level: &mut Level,
+    sweeps: u32,
+) -> usize {
     let n = level.points.len();
     let classes = colour_classes(&level.topo, n);
     let mut step: Vec<f32> = (0..n)
         .map(|v| {
             let ring = level.topo.neighbours(v);
-            let s = ring.iter().map(|&j| (v3(level.pre[j as usize]) - v3(level.pre[v])).length()).sum::<f32>();
+            let s = ring
+                .iter()
+                .map(|&j| (v3(level.pre[j as usize]) - v3(level.pre[v])).length())
+                .sum::<f32>();
             0.25 * s / ring.len().max(1) as f32
         })
         .collect();
@@ -565,7 +728,12 @@ fn optimize_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level
     let mut accepted = 0;
     const DIRS: usize = 6;
     for sweep in 0..sweeps {
-        kernels.density(&level.topo.ring_offsets, &level.topo.ring, &level.positions(), &mut density);
+        kernels.density(
+            &level.topo.ring_offsets,
+            &level.topo.ring,
+            &level.positions(),
+            &mut density,
+        );
         let own = level.normals();
         for class in &classes {
             // Candidates: DIRS directions in the sphere's tangent plane, and the umbrella target.
@@ -583,7 +751,11 @@ fn optimize_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level
                         c += v3(level.pre[j as usize]) * density[j as usize];
                         w += density[j as usize];
                     }
-                    let umbrella = if w > 0.0 { (s + 0.5 * (c / w - s)).normalize() } else { s };
+                    let umbrella = if w > 0.0 {
+                        (s + 0.5 * (c / w - s)).normalize()
+                    } else {
+                        s
+                    };
                     let h = step[v];
                     let turn = sweep as f32 * 0.5;
                     (0..DIRS)
@@ -605,9 +777,13 @@ fn optimize_sphere(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level
                 .enumerate()
                 .map(|(i, &v)| {
                     let v = v as usize;
-                    let (lo, hi) = (topo.ring_offsets[v] as usize, topo.ring_offsets[v + 1] as usize);
+                    let (lo, hi) = (
+                        topo.ring_offsets[v] as usize,
+                        topo.ring_offsets[v + 1] as usize,
+                    );
                     let ring = &topo.ring[lo..hi];
-                    let target = ring.iter().map(|&j| density[j as usize]).sum::<f32>() / ring.len().max(1) as f32;
+                    let target = ring.iter().map(|&j| density[j as usize]).sum::<f32>()
+                        / ring.len().max(1) as f32;
                     let here = &points[v];
                     let n = v3(own[v]);
                     let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target);

@@ -10,7 +10,10 @@ fn shrinkwrap() -> Command {
 }
 
 fn files_in(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
     v.sort();
     v
 }
@@ -19,12 +22,24 @@ fn files_in(dir: &Path) -> Vec<String> {
 fn demo_writes_input_hierarchy_remesh_and_report() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
-    let status = shrinkwrap().args(["demo", "--levels", "3", "--quiet", "--out"]).arg(&out).status().unwrap();
+    let status = shrinkwrap()
+        .args(["demo", "--levels", "3", "--quiet", "--out"])
+        .arg(&out)
+        .status()
+        .unwrap();
     assert!(status.success());
-    for f in ["input.obj", "remeshed.obj", "report.json", "hierarchy/level_0.obj", "hierarchy/level_3.obj", "hierarchy/param.txt"] {
+    for f in [
+        "input.obj",
+        "remeshed.obj",
+        "report.json",
+        "hierarchy/level_0.obj",
+        "hierarchy/level_3.obj",
+        "hierarchy/param.txt",
+    ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
-    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let s = &report["summary"];
     let base = s["base_faces"].as_u64().unwrap();
     assert_eq!(s["output_faces"].as_u64().unwrap(), base * 64);
@@ -40,7 +55,11 @@ fn demo_writes_input_hierarchy_remesh_and_report() {
     }
     // The parameterization file: one line per vertex of the finest level.
     let param = std::fs::read_to_string(out.join("hierarchy/param.txt")).unwrap();
-    let rows: Vec<&str> = param.lines().filter(|l| !l.starts_with('#')).skip(1).collect();
+    let rows: Vec<&str> = param
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .collect();
     assert_eq!(rows.len() as u64, s["output_vertices"].as_u64().unwrap());
     for r in rows.iter().take(50) {
         let v: Vec<f64> = r.split_whitespace().map(|x| x.parse().unwrap()).collect();
@@ -54,23 +73,42 @@ fn demo_writes_input_hierarchy_remesh_and_report() {
 fn remesh_writes_obj_and_ply_and_the_hierarchy() {
     let dir = tempfile::tempdir().unwrap();
     let input = dir.path().join("in.obj");
-    shrinkwrap::mesh::io::write_mesh(&input, &shrinkwrap::shapes::ellipsoid(glam::DVec3::new(1.5, 1.0, 0.7), 3)).unwrap();
+    shrinkwrap::mesh::io::write_mesh(
+        &input,
+        &shrinkwrap::shapes::ellipsoid(glam::DVec3::new(1.5, 1.0, 0.7), 3),
+    )
+    .unwrap();
     for ext in ["obj", "ply"] {
         let out = dir.path().join(format!("out.{ext}"));
         let h = dir.path().join(format!("h_{ext}"));
-        let st = shrinkwrap().arg("remesh").arg(&input).arg("-o").arg(&out).args(["--levels", "2", "-q", "--hierarchy"]).arg(&h).status().unwrap();
+        let st = shrinkwrap()
+            .arg("remesh")
+            .arg(&input)
+            .arg("-o")
+            .arg(&out)
+            .args(["--levels", "2", "-q", "--hierarchy"])
+            .arg(&h)
+            .status()
+            .unwrap();
         assert!(st.success());
         let back = shrinkwrap::mesh::io::read_mesh(&out).unwrap().mesh;
-        let l2 = shrinkwrap::mesh::io::read_mesh(&h.join("level_2.obj")).unwrap().mesh;
+        let l2 = shrinkwrap::mesh::io::read_mesh(&h.join("level_2.obj"))
+            .unwrap()
+            .mesh;
         assert_eq!(back.faces, l2.faces);
-        assert_eq!(files_in(&h), ["level_0.obj", "level_1.obj", "level_2.obj", "param.txt"]);
+        assert_eq!(
+            files_in(&h),
+            ["level_0.obj", "level_1.obj", "level_2.obj", "param.txt"]
+        );
     }
 }
 
 /// Every bad mesh: non-zero exit, a message naming the problem, no output file, input untouched.
 #[test]
 fn bad_meshes_fail_cleanly() {
-    let Some(dir) = common::meshes_dir() else { return };
+    let Some(dir) = common::meshes_dir() else {
+        return;
+    };
     let cases = [
         ("bad/stanford-bunny.obj", "not closed"),
         ("bad/cow.obj", "pinch"),
@@ -80,12 +118,27 @@ fn bad_meshes_fail_cleanly() {
         let input = dir.join(name);
         let before = std::fs::read(&input).unwrap();
         let out = tempfile::tempdir().unwrap();
-        let o = shrinkwrap().arg("remesh").arg(&input).arg("-o").arg(out.path().join("x.obj")).arg("--report").arg(out.path().join("r.json")).output().unwrap();
+        let o = shrinkwrap()
+            .arg("remesh")
+            .arg(&input)
+            .arg("-o")
+            .arg(out.path().join("x.obj"))
+            .arg("--report")
+            .arg(out.path().join("r.json"))
+            .output()
+            .unwrap();
         assert!(!o.status.success(), "{name} was accepted");
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains(needle), "{name}: message {err:?} does not mention {needle:?}");
+        assert!(
+            err.contains(needle),
+            "{name}: message {err:?} does not mention {needle:?}"
+        );
         assert!(!err.contains("panicked"), "{name}: {err}");
-        assert!(files_in(out.path()).is_empty(), "{name} left {:?}", files_in(out.path()));
+        assert!(
+            files_in(out.path()).is_empty(),
+            "{name} left {:?}",
+            files_in(out.path())
+        );
         assert_eq!(std::fs::read(&input).unwrap(), before);
     }
 }
@@ -96,7 +149,13 @@ fn garbage_and_bad_arguments_fail_with_a_message() {
     let junk = dir.path().join("junk.ply");
     std::fs::write(&junk, b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\nend_header\n").unwrap();
     let out = dir.path().join("o.obj");
-    let o = shrinkwrap().arg("remesh").arg(&junk).arg("-o").arg(&out).output().unwrap();
+    let o = shrinkwrap()
+        .arg("remesh")
+        .arg(&junk)
+        .arg("-o")
+        .arg(&out)
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
     assert!(!out.exists());
@@ -104,13 +163,32 @@ fn garbage_and_bad_arguments_fail_with_a_message() {
     let input = dir.path().join("in.obj");
     shrinkwrap::mesh::io::write_mesh(&input, &shrinkwrap::shapes::icosphere(2)).unwrap();
     let before = std::fs::read(&input).unwrap();
-    let o = shrinkwrap().arg("remesh").arg(&input).arg("-o").arg(&input).output().unwrap();
+    let o = shrinkwrap()
+        .arg("remesh")
+        .arg(&input)
+        .arg("-o")
+        .arg(&input)
+        .output()
+        .unwrap();
     assert!(!o.status.success());
     assert_eq!(std::fs::read(&input).unwrap(), before);
     // Unsupported output extension, odd base face count, too many levels.
-    for args in [vec!["-o", "x.stl"], vec!["-o", "x.obj", "--base-faces", "21"], vec!["-o", "x.obj", "--levels", "11"]] {
-        let o = shrinkwrap().arg("remesh").arg(&input).args(&args).current_dir(dir.path()).output().unwrap();
+    for args in [
+        vec!["-o", "x.stl"],
+        vec!["-o", "x.obj", "--base-faces", "21"],
+        vec!["-o", "x.obj", "--levels", "11"],
+    ] {
+        let o = shrinkwrap()
+            .arg("remesh")
+            .arg(&input)
+            .args(&args)
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
         assert!(!o.status.success(), "{args:?} accepted");
-        assert!(String::from_utf8_lossy(&o.stderr).contains("error"), "{args:?}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("error"),
+            "{args:?}"
+        );
     }
 }

@@ -42,8 +42,15 @@ fn pod_layouts_have_the_wgsl_sizes() {
 fn sphere_eval_finds_the_containing_face() {
     let sphere = shapes::icosphere(4);
     // M: the sphere squashed into an ellipsoid, same connectivity.
-    let surface: Vec<Vec4> = sphere.positions.iter().map(|p| to4(DVec3::new(2.0 * p.x, p.y, 0.5 * p.z))).collect();
-    let bvh = MeshBvh::new(sphere.positions.iter().map(|&p| to4(p)).collect(), &sphere.faces);
+    let surface: Vec<Vec4> = sphere
+        .positions
+        .iter()
+        .map(|p| to4(DVec3::new(2.0 * p.x, p.y, 0.5 * p.z)))
+        .collect();
+    let bvh = MeshBvh::new(
+        sphere.positions.iter().map(|&p| to4(p)).collect(),
+        &sphere.faces,
+    );
     let mut rng = Rng(7);
     let queries: Vec<Vec4> = (0..5000).map(|_| to4(rng.unit())).collect();
     let out = kernels::sphere_eval(&queries, &bvh, &surface);
@@ -54,7 +61,11 @@ fn sphere_eval_finds_the_containing_face() {
         let f = sphere.faces[r.face as usize];
         let [a, b, c] = f.map(|i| sphere.positions[i as usize]);
         let inside = [q.dot(a.cross(b)), q.dot(b.cross(c)), q.dot(c.cross(a))];
-        assert!(inside.iter().all(|&d| d > -1e-5), "query not in face {}: {inside:?}", r.face);
+        assert!(
+            inside.iter().all(|&d| d > -1e-5),
+            "query not in face {}: {inside:?}",
+            r.face
+        );
         // F(q) is the same barycentric combination on M.
         let (u, v) = (r.uv[0], r.uv[1]);
         let m = |i: u32| Vec3::from_slice(&surface[i as usize][..3]);
@@ -74,7 +85,10 @@ fn project_matches_brute_force_nearest_front_hit() {
         .map(|v| {
             let off = (rng.next() - 0.5) * 0.2;
             let o = mesh.positions[v] + normals[v] * off;
-            ProjectRay { origin: [o.x as f32, o.y as f32, o.z as f32, 0.3], dir: to4(normals[v]) }
+            ProjectRay {
+                origin: [o.x as f32, o.y as f32, o.z as f32, 0.3],
+                dir: to4(normals[v]),
+            }
         })
         .collect();
     let out = kernels::project(&rays, &bvh);
@@ -85,12 +99,23 @@ fn project_matches_brute_force_nearest_front_hit() {
         for (f, _) in mesh.faces.iter().enumerate() {
             let [a, b, c] = bvh.triangle(f as u32);
             let (t, u, v, det) = kernels::sphere_eval::intersect_triangle(o, d, a, b, c);
-            if det < 0.0 && u >= -1e-5 && v >= -1e-5 && u + v <= 1.0 + 1e-5 && t.abs() <= 0.3 && t.abs() < best.0.abs() {
+            if det < 0.0
+                && u >= -1e-5
+                && v >= -1e-5
+                && u + v <= 1.0 + 1e-5
+                && t.abs() <= 0.3
+                && t.abs() < best.0.abs()
+            {
                 best = (t, f as u32);
             }
         }
         assert_eq!(r.hit, 1, "ray missed");
-        assert!((r.t.abs() - best.0.abs()).abs() < 1e-5, "t {} vs brute force {}", r.t, best.0);
+        assert!(
+            (r.t.abs() - best.0.abs()).abs() < 1e-5,
+            "t {} vs brute force {}",
+            r.t,
+            best.0
+        );
     }
 }
 
@@ -100,17 +125,52 @@ fn relax_sphere_mode_stays_on_the_sphere_and_surface_mode_is_tangential() {
     let topo = Topology::new(m.positions.len(), &m.faces);
     let fan = topo.fan(&m.faces);
     let mut rng = Rng(3);
-    let pos: Vec<Vec4> = m.positions.iter().map(|&p| to4((p + 0.05 * rng.unit()).normalize())).collect();
+    let pos: Vec<Vec4> = m
+        .positions
+        .iter()
+        .map(|&p| to4((p + 0.05 * rng.unit()).normalize()))
+        .collect();
     let density: Vec<f32> = (0..pos.len()).map(|_| 0.5 + rng.next() as f32).collect();
-    let normals: Vec<Vec4> = pos.iter().map(|p| to4(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64).normalize())).collect();
+    let normals: Vec<Vec4> = pos
+        .iter()
+        .map(|p| to4(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64).normalize()))
+        .collect();
     let mut out = Vec::new();
-    let params = RelaxParams { vertex_count: pos.len() as u32, mode: MODE_SPHERE, alpha: 0.5, shape: 0.0 };
-    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &fan, &pos, &pos, &density, &normals, &mut out);
+    let params = RelaxParams {
+        vertex_count: pos.len() as u32,
+        mode: MODE_SPHERE,
+        alpha: 0.5,
+        shape: 0.0,
+    };
+    kernels::relax(
+        &params,
+        &topo.ring_offsets,
+        &topo.ring,
+        &fan,
+        &pos,
+        &pos,
+        &density,
+        &normals,
+        &mut out,
+    );
     for p in &out {
         assert!((Vec3::from_slice(&p[..3]).length() - 1.0).abs() < 1e-6);
     }
-    let params = RelaxParams { mode: MODE_SURFACE, ..params };
-    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &fan, &pos, &pos, &density, &normals, &mut out);
+    let params = RelaxParams {
+        mode: MODE_SURFACE,
+        ..params
+    };
+    kernels::relax(
+        &params,
+        &topo.ring_offsets,
+        &topo.ring,
+        &fan,
+        &pos,
+        &pos,
+        &density,
+        &normals,
+        &mut out,
+    );
     for v in 0..pos.len() {
         let step = Vec3::from_slice(&out[v][..3]) - Vec3::from_slice(&pos[v][..3]);
         let n = Vec3::from_slice(&normals[v][..3]);
@@ -118,12 +178,30 @@ fn relax_sphere_mode_stays_on_the_sphere_and_surface_mode_is_tangential() {
     }
     // Equal densities and alpha = 1: each vertex moves to the plain centroid of its ring.
     let ones = vec![1.0f32; pos.len()];
-    let params = RelaxParams { alpha: 1.0, mode: MODE_SURFACE, ..params };
+    let params = RelaxParams {
+        alpha: 1.0,
+        mode: MODE_SURFACE,
+        ..params
+    };
     let zero = vec![[0.0f32; 4]; pos.len()];
-    kernels::relax(&params, &topo.ring_offsets, &topo.ring, &fan, &pos, &pos, &ones, &zero, &mut out);
+    kernels::relax(
+        &params,
+        &topo.ring_offsets,
+        &topo.ring,
+        &fan,
+        &pos,
+        &pos,
+        &ones,
+        &zero,
+        &mut out,
+    );
     for v in 0..pos.len() {
         let ring = topo.neighbours(v);
-        let c = ring.iter().map(|&j| Vec3::from_slice(&pos[j as usize][..3])).sum::<Vec3>() / ring.len() as f32;
+        let c = ring
+            .iter()
+            .map(|&j| Vec3::from_slice(&pos[j as usize][..3]))
+            .sum::<Vec3>()
+            / ring.len() as f32;
         assert!((c - Vec3::from_slice(&out[v][..3])).length() < 1e-6);
     }
 }
@@ -135,7 +213,8 @@ fn density_is_the_mean_edge_length() {
     let pos: Vec<Vec4> = m.positions.iter().map(|&p| to4(p)).collect();
     let mut d = Vec::new();
     kernels::density(&topo.ring_offsets, &topo.ring, &pos, &mut d);
-    let edge = (m.positions[m.faces[0][0] as usize] - m.positions[m.faces[0][1] as usize]).length() as f32;
+    let edge =
+        (m.positions[m.faces[0][0] as usize] - m.positions[m.faces[0][1] as usize]).length() as f32;
     for x in d {
         assert!((x - edge).abs() < 1e-6);
     }

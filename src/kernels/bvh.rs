@@ -56,12 +56,19 @@ impl MeshBvh {
                     lo = lo.min(p);
                     hi = hi.max(p);
                 }
-                let pad = (hi - lo).max_element().max(hi.abs().max(lo.abs()).max_element()) * 4e-6
+                let pad = (hi - lo)
+                    .max_element()
+                    .max(hi.abs().max(lo.abs()).max_element())
+                    * 4e-6
                     + 1e-30;
                 Aabb::new(lo - pad, hi + pad)
             })
             .collect();
-        let bvh = build_bvh2(&aabbs, BvhBuildParams::medium_build(), &mut Duration::default());
+        let bvh = build_bvh2(
+            &aabbs,
+            BvhBuildParams::medium_build(),
+            &mut Duration::default(),
+        );
         let nodes: Vec<BvhNode> = bytemuck::cast_slice(&bvh.nodes).to_vec();
         Self {
             nodes,
@@ -94,7 +101,13 @@ pub fn safe_inverse(x: f32) -> f32 {
 
 /// Does the segment `origin + t * dir`, t in [tmin, tmax], touch the node's box?
 #[inline]
-pub fn ray_hits_box(node: &BvhNode, origin: glam::Vec3, inv_dir: glam::Vec3, tmin: f32, tmax: f32) -> bool {
+pub fn ray_hits_box(
+    node: &BvhNode,
+    origin: glam::Vec3,
+    inv_dir: glam::Vec3,
+    tmin: f32,
+    tmax: f32,
+) -> bool {
     let lo = (glam::Vec3::new(node.min[0], node.min[1], node.min[2]) - origin) * inv_dir;
     let hi = (glam::Vec3::new(node.max[0], node.max[1], node.max[2]) - origin) * inv_dir;
     let t0 = lo.min(hi).max_element().max(tmin);
@@ -116,7 +129,11 @@ pub fn for_each_leaf_on_ray(
     if bvh.nodes.is_empty() {
         return;
     }
-    let inv_dir = glam::Vec3::new(safe_inverse(dir.x), safe_inverse(dir.y), safe_inverse(dir.z));
+    let inv_dir = glam::Vec3::new(
+        safe_inverse(dir.x),
+        safe_inverse(dir.y),
+        safe_inverse(dir.z),
+    );
     let mut stack = [0u32; STACK_SIZE];
     let mut sp = 1usize;
     stack[0] = 0;

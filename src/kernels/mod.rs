@@ -77,7 +77,12 @@ pub trait Kernels: Sync {
     /// `density`: average edge length at each vertex, measured on `surface`.
     fn density(&self, ring_offsets: &[u32], ring: &[u32], surface: &[Vec4], out: &mut Vec<f32>);
     /// `sphere_eval`: F(q') for each query.
-    fn sphere_eval(&self, queries: &[Vec4], sphere: &MeshBvh, surface: &[Vec4]) -> Vec<SurfacePoint>;
+    fn sphere_eval(
+        &self,
+        queries: &[Vec4],
+        sphere: &MeshBvh,
+        surface: &[Vec4],
+    ) -> Vec<SurfacePoint>;
     /// `project`: P along each ray.
     fn project(&self, rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint>;
 }
@@ -102,12 +107,27 @@ impl Kernels for CpuKernels {
         normals: &[Vec4],
         out: &mut Vec<Vec4>,
     ) {
-        relax::relax(params, ring_offsets, ring, fan, surface, sphere, density, normals, out)
+        relax::relax(
+            params,
+            ring_offsets,
+            ring,
+            fan,
+            surface,
+            sphere,
+            density,
+            normals,
+            out,
+        )
     }
     fn density(&self, ring_offsets: &[u32], ring: &[u32], surface: &[Vec4], out: &mut Vec<f32>) {
         relax::density(ring_offsets, ring, surface, out)
     }
-    fn sphere_eval(&self, queries: &[Vec4], sphere: &MeshBvh, surface: &[Vec4]) -> Vec<SurfacePoint> {
+    fn sphere_eval(
+        &self,
+        queries: &[Vec4],
+        sphere: &MeshBvh,
+        surface: &[Vec4],
+    ) -> Vec<SurfacePoint> {
         sphere_eval::sphere_eval(queries, sphere, surface)
     }
     fn project(&self, rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint> {

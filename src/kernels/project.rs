@@ -8,7 +8,8 @@
 //! back to its sphere-domain position (see `wrap`).
 
 use super::{
-    MeshBvh, NO_FACE, SurfacePoint, bvh::for_each_leaf_on_ray,
+    MeshBvh, NO_FACE, SurfacePoint,
+    bvh::for_each_leaf_on_ray,
     sphere_eval::{interpolate, intersect_triangle},
     v3,
 };
@@ -56,10 +57,24 @@ pub fn project_invocation(id: usize, rays: &[ProjectRay], mesh: &MeshBvh) -> Sur
         }
     });
     if best_face == NO_FACE {
-        return SurfacePoint { face: NO_FACE, ..Default::default() };
+        return SurfacePoint {
+            face: NO_FACE,
+            ..Default::default()
+        };
     }
-    let (pos, uv) = interpolate(&mesh.vertices, mesh.faces[best_face as usize], best_u, best_v);
-    SurfacePoint { pos, face: best_face, uv, t: best_t, hit: 1 }
+    let (pos, uv) = interpolate(
+        &mesh.vertices,
+        mesh.faces[best_face as usize],
+        best_u,
+        best_v,
+    );
+    SurfacePoint {
+        pos,
+        face: best_face,
+        uv,
+        t: best_t,
+        hit: 1,
+    }
 }
 
 /// CPU reference of the `project` dispatch: one invocation per ray, all cores.

@@ -13,8 +13,8 @@
 //!   relies on P alone; removing the normal part keeps the membrane from shrinking.
 
 use super::{Vec4, v3, v4};
-use glam::Vec3;
 use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
 use rayon::prelude::*;
 
 pub const MODE_SPHERE: u32 = 0;
@@ -58,7 +58,11 @@ pub fn relax_invocation(
     let p = v3(surface[id]);
     let s = v3(sphere[id]);
     if wsum <= 0.0 {
-        return if params.mode == MODE_SURFACE { surface[id] } else { sphere[id] };
+        return if params.mode == MODE_SURFACE {
+            surface[id]
+        } else {
+            sphere[id]
+        };
     }
     if params.mode == MODE_SURFACE {
         let mut centre = Vec3::ZERO;
@@ -92,7 +96,11 @@ pub fn relax_invocation(
     let step = (centre_sphere / wsum - s) * params.alpha;
     let moved = s + step;
     let len = moved.length();
-    if len > 0.0 { v4(moved / len) } else { sphere[id] }
+    if len > 0.0 {
+        v4(moved / len)
+    } else {
+        sphere[id]
+    }
 }
 
 /// CPU reference of the `relax` dispatch (one Jacobi step; reads the old buffers, writes `out`).
@@ -110,7 +118,19 @@ pub fn relax(
 ) {
     (0..params.vertex_count as usize)
         .into_par_iter()
-        .map(|id| relax_invocation(id, params, ring_offsets, ring, fan, surface, sphere, density, normals))
+        .map(|id| {
+            relax_invocation(
+                id,
+                params,
+                ring_offsets,
+                ring,
+                fan,
+                surface,
+                sphere,
+                density,
+                normals,
+            )
+        })
         .collect_into_vec(out);
 }
 

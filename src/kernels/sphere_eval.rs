@@ -47,7 +47,12 @@ pub fn interpolate(verts: &[Vec4], face: [u32; 4], u: f32, v: f32) -> ([f32; 3],
 /// One invocation of `sphere_eval`: query `id` against the BVH of M' (`sphere`), evaluated on
 /// the vertices of M (`surface`, same faces).
 #[inline]
-pub fn sphere_eval_invocation(id: usize, queries: &[Vec4], sphere: &MeshBvh, surface: &[Vec4]) -> SurfacePoint {
+pub fn sphere_eval_invocation(
+    id: usize,
+    queries: &[Vec4],
+    sphere: &MeshBvh,
+    surface: &[Vec4],
+) -> SurfacePoint {
     let q = v3(queries[id]);
     let origin = Vec3::ZERO;
     let mut best_face = NO_FACE;
@@ -69,10 +74,19 @@ pub fn sphere_eval_invocation(id: usize, queries: &[Vec4], sphere: &MeshBvh, sur
         }
     });
     if best_face == NO_FACE {
-        return SurfacePoint { face: NO_FACE, ..Default::default() };
+        return SurfacePoint {
+            face: NO_FACE,
+            ..Default::default()
+        };
     }
     let (pos, uv) = interpolate(surface, sphere.faces[best_face as usize], best_u, best_v);
-    SurfacePoint { pos, face: best_face, uv, t: best_score, hit: 1 }
+    SurfacePoint {
+        pos,
+        face: best_face,
+        uv,
+        t: best_score,
+        hit: 1,
+    }
 }
 
 /// CPU reference of the `sphere_eval` dispatch: one invocation per query, all cores.

@@ -160,7 +160,12 @@ impl Topology {
             ring[fill[b as usize] as usize] = a;
             fill[b as usize] += 1;
         }
-        Self { edges, face_edges, ring_offsets, ring }
+        Self {
+            edges,
+            face_edges,
+            ring_offsets,
+            ring,
+        }
     }
 
     /// For each ring slot, the opposite edge (a, b) of one face around the vertex, counter-

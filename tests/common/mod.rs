@@ -12,7 +12,10 @@ pub fn meshes_dir() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!("skipping: mesh folder {} not found (set SHRINKWRAP_MESHES)", dir.display());
+        eprintln!(
+            "skipping: mesh folder {} not found (set SHRINKWRAP_MESHES)",
+            dir.display()
+        );
         None
     }
 }
@@ -41,7 +44,11 @@ pub fn check_nesting(
 ) -> Result<(), String> {
     use std::collections::HashMap;
     if fine.len() != 4 * coarse.len() {
-        return Err(format!("{} fine faces for {} coarse faces", fine.len(), coarse.len()));
+        return Err(format!(
+            "{} fine faces for {} coarse faces",
+            fine.len(),
+            coarse.len()
+        ));
     }
     let mut edge_vertex: HashMap<(u32, u32), u32> = HashMap::new();
     let mut next = coarse_v as u32;
@@ -55,7 +62,11 @@ pub fn check_nesting(
         let (ab, bc, ca) = (id(a, b), id(b, c), id(c, a));
         let want = [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]];
         if fine[4 * i..4 * i + 4] != want {
-            return Err(format!("children of face {i} are {:?}, expected {:?}", &fine[4 * i..4 * i + 4], want));
+            return Err(format!(
+                "children of face {i} are {:?}, expected {:?}",
+                &fine[4 * i..4 * i + 4],
+                want
+            ));
         }
     }
     if fine_v != next as usize {
@@ -66,8 +77,10 @@ pub fn check_nesting(
 
 /// V - E + F of a face list over `v` vertices.
 pub fn euler(v: usize, faces: &[[u32; 3]]) -> i64 {
-    let mut edges: Vec<(u32, u32)> =
-        faces.iter().flat_map(|f| (0..3).map(move |k| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3])))).collect();
+    let mut edges: Vec<(u32, u32)> = faces
+        .iter()
+        .flat_map(|f| (0..3).map(move |k| (f[k].min(f[(k + 1) % 3]), f[k].max(f[(k + 1) % 3]))))
+        .collect();
     edges.sort_unstable();
     edges.dedup();
     v as i64 - edges.len() as i64 + faces.len() as i64
@@ -75,10 +88,15 @@ pub fn euler(v: usize, faces: &[[u32; 3]]) -> i64 {
 
 /// Every undirected edge in exactly two faces, once in each direction (closed, oriented).
 pub fn closed_and_oriented(faces: &[[u32; 3]]) -> bool {
-    let mut directed: Vec<(u32, u32)> = faces.iter().flat_map(|f| (0..3).map(move |k| (f[k], f[(k + 1) % 3]))).collect();
+    let mut directed: Vec<(u32, u32)> = faces
+        .iter()
+        .flat_map(|f| (0..3).map(move |k| (f[k], f[(k + 1) % 3])))
+        .collect();
     directed.sort_unstable();
     if directed.windows(2).any(|w| w[0] == w[1]) {
         return false;
     }
-    directed.iter().all(|&(a, b)| directed.binary_search(&(b, a)).is_ok())
+    directed
+        .iter()
+        .all(|&(a, b)| directed.binary_search(&(b, a)).is_ok())
 }
