@@ -34,11 +34,12 @@ fn stages(c: &mut Criterion) {
             b.iter(|| sphere::parameterize(&m).unwrap())
         });
         let map = sphere::parameterize(&m).unwrap();
-        g.bench_function(format!("base_mesh/{name}"), |b| {
-            b.iter(|| base::build(&m, &map.points, &base::BaseOptions::default()))
-        });
-        let bm = base::build(&m, &map.points, &base::BaseOptions::default());
         let surfaces = Surfaces::new(&m, &map.points);
+        let eval = |p: &[glam::DVec3]| surfaces.evaluate(&CpuKernels, p);
+        g.bench_function(format!("base_mesh/{name}"), |b| {
+            b.iter(|| base::build(&m, &map.points, &base::BaseOptions::default(), &eval))
+        });
+        let bm = base::build(&m, &map.points, &base::BaseOptions::default(), &eval);
         let opts = WrapOptions {
             levels: 5,
             ..Default::default()

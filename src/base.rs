@@ -391,10 +391,10 @@ fn split_largest(
     }
     let mut edges: Vec<(f64, u32, u32, u32, u32)> = Vec::new();
     for (&(a, b), &f) in &by_edge {
-        if a < b {
-            if let Some(&g) = by_edge.get(&(b, a)) {
-                edges.push((areas[f as usize] + areas[g as usize], a, b, f, g));
-            }
+        if a < b
+            && let Some(&g) = by_edge.get(&(b, a))
+        {
+            edges.push((areas[f as usize] + areas[g as usize], a, b, f, g));
         }
     }
     // Largest first; ties by vertex ids so the result does not depend on hash order.

@@ -137,13 +137,13 @@ fn check_output_ext(output: &Path) -> Result<()> {
 }
 
 fn refuse_overwrite(input: &Path, output: &Path) -> Result<()> {
-    if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize()) {
-        if a == b {
-            bail!(
-                "output {} is the input file; choose another output name",
-                output.display()
-            );
-        }
+    if let (Ok(a), Ok(b)) = (input.canonicalize(), output.canonicalize())
+        && a == b
+    {
+        bail!(
+            "output {} is the input file; choose another output name",
+            output.display()
+        );
     }
     Ok(())
 }

@@ -95,12 +95,12 @@ pub fn remesh(
             opts.wrap.levels
         )));
     }
-    if let Some(t) = opts.base.target_faces {
-        if t < 20 || t % 2 != 0 {
-            return Err(Error::InvalidOption(format!(
-                "--base-faces {t}: a base mesh grows from the icosahedron's 20 faces by edge splits (+2 each); give an even number >= 20"
-            )));
-        }
+    if let Some(t) = opts.base.target_faces
+        && (t < 20 || t % 2 != 0)
+    {
+        return Err(Error::InvalidOption(format!(
+            "--base-faces {t}: a base mesh grows from the icosahedron's 20 faces by edge splits (+2 each); give an even number >= 20"
+        )));
     }
     let mut timings = Timings::default();
     let t = Instant::now();

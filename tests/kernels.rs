@@ -195,14 +195,14 @@ fn relax_sphere_mode_stays_on_the_sphere_and_surface_mode_is_tangential() {
         &zero,
         &mut out,
     );
-    for v in 0..pos.len() {
+    for (v, moved) in out.iter().enumerate() {
         let ring = topo.neighbours(v);
         let c = ring
             .iter()
             .map(|&j| Vec3::from_slice(&pos[j as usize][..3]))
             .sum::<Vec3>()
             / ring.len() as f32;
-        assert!((c - Vec3::from_slice(&out[v][..3])).length() < 1e-6);
+        assert!((c - Vec3::from_slice(&moved[..3])).length() < 1e-6);
     }
 }
 
