@@ -148,7 +148,7 @@ pub fn remesh(
         .sum();
     if fallbacks > 0 {
         notes.push(format!(
-            "{fallbacks} projections fell back to the sphere domain or kept their position"
+            "{fallbacks} vertex moves or edge projections fell back (to the sphere domain, or to staying put); per level in the report"
         ));
     }
     let summary = Summary {
