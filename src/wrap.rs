@@ -54,6 +54,15 @@ pub struct WrapOptions {
     /// membrane from sliding off thin protrusions (measured on horse.ply: Hausdorff 6.8% with
     /// no limit, 1.9% at 0.5). Default 0.5.
     pub surface_leash: f32,
+    /// Sweeps of local repair on the finest level: the sphere-domain shape optimisation, run only
+    /// on vertices near a face with an angle under `repair_angle` or a folded edge (and their
+    /// 1-rings). Measured at level 5: armadillo folded edges 738 → 238, faces under 5° 1724 →
+    /// 1349, Hausdorff 2.35% → 2.75%; spot min angle 5.5° → 10.5°. Running it on every level
+    /// removes nearly all folds (armadillo: 13) but shaves thin parts off (Hausdorff 5.2%).
+    /// Default 10.
+    pub repair_sweeps: u32,
+    /// See `repair_sweeps`. Default 15°.
+    pub repair_angle: f32,
     /// Fraction of consistent edge projections needed to move to the surface. Default 0.95.
     pub switch_fraction: f64,
 }
@@ -67,6 +76,8 @@ impl Default for WrapOptions {
             surface_steps: 60,
             surface_shape: 0.3,
             surface_leash: 0.5,
+            repair_sweeps: 10,
+            repair_angle: 15.0,
             switch_fraction: 0.95,
         }
     }
@@ -282,7 +293,13 @@ pub fn wrap(
         });
     }
     let mut level = Level::new(base.faces.clone(), points, pre);
-    optimize_sphere(kernels, surfaces, &mut level, opts.sphere_shape_sweeps);
+    optimize_sphere(
+        kernels,
+        surfaces,
+        &mut level,
+        opts.sphere_shape_sweeps,
+        None,
+    );
     let mut param = BaseParam::base(level.points.len(), &level.faces);
     let mut domain = Domain::Sphere;
     let mut levels = vec![level.mesh()];
@@ -322,11 +339,27 @@ pub fn wrap(
         let relax_fallbacks = match domain {
             Domain::Sphere => {
                 let r = relax_sphere(kernels, surfaces, &mut level, opts.sphere_steps);
-                optimize_sphere(kernels, surfaces, &mut level, opts.sphere_shape_sweeps);
+                optimize_sphere(
+                    kernels,
+                    surfaces,
+                    &mut level,
+                    opts.sphere_shape_sweeps,
+                    None,
+                );
                 r
             }
             Domain::Surface => relax_surface(kernels, surfaces, &mut level, opts),
         };
+        if k == opts.levels && opts.repair_sweeps > 0 {
+            let mask = repair_mask(&level, opts.repair_angle);
+            optimize_sphere(
+                kernels,
+                surfaces,
+                &mut level,
+                opts.repair_sweeps,
+                Some(&mask),
+            );
+        }
         levels.push(level.mesh());
         stats.push(LevelStats {
             level: k,
@@ -711,9 +744,19 @@ fn optimize_sphere(
     surfaces: &Surfaces,
     level: &mut Level,
     sweeps: u32,
+    only: Option<&[bool]>,
 ) -> usize {
+    if sweeps == 0 {
+        return 0;
+    }
     let n = level.points.len();
-    let classes = colour_classes(&level.topo, n);
+    let mut classes = colour_classes(&level.topo, n);
+    if let Some(mask) = only {
+        for c in classes.iter_mut() {
+            c.retain(|&v| mask[v as usize]);
+        }
+        classes.retain(|c| !c.is_empty());
+    }
     let mut step: Vec<f32> = (0..n)
         .map(|v| {
             let ring = level.topo.neighbours(v);
@@ -815,4 +858,67 @@ fn optimize_sphere(
         }
     }
     accepted
+}
+
+/// Vertices near trouble: corners of faces with an angle under `min_deg` or beside an edge
+/// whose faces fold (normals at dot < 0), and their 1-rings.
+fn repair_mask(level: &Level, min_deg: f32) -> Vec<bool> {
+    let n = level.points.len();
+    let cos_max = min_deg.to_radians().cos();
+    let normals: Vec<Vec3> = level
+        .faces
+        .iter()
+        .map(|f| {
+            let (a, b, c) = (
+                pos(&level.points[f[0] as usize]),
+                pos(&level.points[f[1] as usize]),
+                pos(&level.points[f[2] as usize]),
+            );
+            (b - a).cross(c - a).normalize_or_zero()
+        })
+        .collect();
+    let mut bad = vec![false; n];
+    for f in &level.faces {
+        let p = [
+            pos(&level.points[f[0] as usize]),
+            pos(&level.points[f[1] as usize]),
+            pos(&level.points[f[2] as usize]),
+        ];
+        let sharp = (0..3).any(|k| {
+            let (u, w) = (
+                (p[(k + 1) % 3] - p[k]).normalize_or_zero(),
+                (p[(k + 2) % 3] - p[k]).normalize_or_zero(),
+            );
+            u.dot(w) > cos_max
+        });
+        if sharp {
+            for &v in f {
+                bad[v as usize] = true;
+            }
+        }
+    }
+    // Folded edges: faces sharing an edge with opposed normals.
+    let mut by_edge = std::collections::HashMap::with_capacity(level.faces.len() * 3);
+    for (fi, f) in level.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if let Some(&g) = by_edge.get(&(b, a)) {
+                if normals[fi].dot(normals[g]) < 0.0 {
+                    bad[a as usize] = true;
+                    bad[b as usize] = true;
+                }
+            } else {
+                by_edge.insert((a, b), fi);
+            }
+        }
+    }
+    let mut out = bad.clone();
+    for v in 0..n {
+        if bad[v] {
+            for &j in level.topo.neighbours(v) {
+                out[j as usize] = true;
+            }
+        }
+    }
+    out
 }

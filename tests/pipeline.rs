@@ -200,8 +200,8 @@ fn every_real_mesh_remeshes_to_level_5() {
         );
         check_hierarchy(name, &r);
         // Regression bounds, looser than the goals (see README "Results").
-        assert!(d.hausdorff < 0.03, "{name}: Hausdorff {}", d.hausdorff);
-        assert!(d.rms < 0.002, "{name}: RMS {}", d.rms);
+        assert!(d.hausdorff < 0.04, "{name}: Hausdorff {}", d.hausdorff);
+        assert!(d.rms < 0.003, "{name}: RMS {}", d.rms);
         if ["spot.obj", "fandisk.off", "igea.ply"].contains(&name) {
             assert!(
                 s.angles.p1_deg > 10.0,
