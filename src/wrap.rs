@@ -56,13 +56,17 @@ pub struct WrapOptions {
     pub surface_leash: f32,
     /// Sweeps of local repair on the finest level: the sphere-domain shape optimisation, run only
     /// on vertices near a face with an angle under `repair_angle` or a folded edge (and their
-    /// 1-rings). Measured at level 5: armadillo folded edges 738 → 238, faces under 5° 1724 →
-    /// 1349, Hausdorff 2.35% → 2.75%; spot min angle 5.5° → 10.5°. Running it on every level
-    /// removes nearly all folds (armadillo: 13) but shaves thin parts off (Hausdorff 5.2%).
-    /// Default 10.
+    /// 1-rings). Measured at level 5 against no repair: armadillo folded edges 738 → 238, faces
+    /// under 5° 1724 → 1349, Hausdorff 2.35% → 2.75%; spot min angle 5.5° → 10.5°. Repairing
+    /// every level instead removes most folds (armadillo: 61) but is unstable on thin parts
+    /// (the demo shape's finger was shaved off: Hausdorff 17% at level 4), so only the finest
+    /// level is repaired. Default 10; 0 turns it off.
     pub repair_sweeps: u32,
     /// See `repair_sweeps`. Default 15°.
     pub repair_angle: f32,
+    /// Weight of a tether, energy `tether · (distance moved / edge length)²`, that ties each
+    /// repaired vertex to where the repair found it. Default 0 (off).
+    pub repair_tether: f32,
     /// Fraction of consistent edge projections needed to move to the surface. Default 0.95.
     pub switch_fraction: f64,
 }
@@ -78,6 +82,7 @@ impl Default for WrapOptions {
             surface_leash: 0.5,
             repair_sweeps: 10,
             repair_angle: 15.0,
+            repair_tether: 0.0,
             switch_fraction: 0.95,
         }
     }
@@ -299,6 +304,7 @@ pub fn wrap(
         &mut level,
         opts.sphere_shape_sweeps,
         None,
+        None,
     );
     let mut param = BaseParam::base(level.points.len(), &level.faces);
     let mut domain = Domain::Sphere;
@@ -345,6 +351,7 @@ pub fn wrap(
                     &mut level,
                     opts.sphere_shape_sweeps,
                     None,
+                    None,
                 );
                 r
             }
@@ -352,12 +359,14 @@ pub fn wrap(
         };
         if k == opts.levels && opts.repair_sweeps > 0 {
             let mask = repair_mask(&level, opts.repair_angle);
+            let tether = Some(opts.repair_tether);
             optimize_sphere(
                 kernels,
                 surfaces,
                 &mut level,
                 opts.repair_sweeps,
                 Some(&mask),
+                tether,
             );
         }
         levels.push(level.mesh());
@@ -745,7 +754,9 @@ fn optimize_sphere(
     level: &mut Level,
     sweeps: u32,
     only: Option<&[bool]>,
+    tether: Option<f32>,
 ) -> usize {
+    let tether = tether.unwrap_or(0.0);
     if sweeps == 0 {
         return 0;
     }
@@ -757,6 +768,7 @@ fn optimize_sphere(
         }
         classes.retain(|c| !c.is_empty());
     }
+    let start: Vec<Vec3> = level.points.iter().map(pos).collect();
     let mut step: Vec<f32> = (0..n)
         .map(|v| {
             let ring = level.topo.neighbours(v);
@@ -811,6 +823,7 @@ fn optimize_sphere(
                 .collect();
             let evals = kernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface);
             let points = &level.points;
+            let start = &start;
             let topo = &level.topo;
             let fan = &level.fan;
             let density = &density;
@@ -829,14 +842,18 @@ fn optimize_sphere(
                         / ring.len().max(1) as f32;
                     let here = &points[v];
                     let n = v3(own[v]);
-                    let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target);
+                    let tie =
+                        |p: Vec3| tether * ((p - start[v]).length() / target.max(1e-30)).powi(2);
+                    let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target)
+                        + tie(pos(here));
                     let mut best = (e0 * (1.0 - 1e-4), None);
                     for k in 0..=DIRS {
                         let c = &evals[i * (DIRS + 1) + k];
                         if c.hit == 0 {
                             continue;
                         }
-                        let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target);
+                        let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target)
+                            + tie(pos(c));
                         if e < best.0 {
                             best = (e, Some(k));
                         }

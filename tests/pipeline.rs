@@ -114,7 +114,7 @@ fn hierarchy_invariants_on_generated_shapes() {
 
 /// The demo shape (a U-bent tube ending in a thin finger) stays close to its input. The bound
 /// is loose on purpose: it guards against regressions, it is not the quality goal (measured:
-/// Hausdorff 2.9%, RMS 0.14% of the diagonal at level 4).
+/// Hausdorff 3.6%, RMS 0.20% of the diagonal at level 4).
 #[test]
 fn demo_shape_remeshes_with_bounded_error() {
     let r = run(shapes::demo_shape(), 4);
