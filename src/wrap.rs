@@ -930,11 +930,9 @@ fn repair_mask(level: &Level, min_deg: f32) -> Vec<bool> {
         }
     }
     let mut out = bad.clone();
-    for v in 0..n {
-        if bad[v] {
-            for &j in level.topo.neighbours(v) {
-                out[j as usize] = true;
-            }
+    for (v, _) in bad.iter().enumerate().filter(|(_, b)| **b) {
+        for &j in level.topo.neighbours(v) {
+            out[j as usize] = true;
         }
     }
     out
