@@ -9,15 +9,20 @@
 //! pre-images with weights measured on M and evaluate F (Sect. 7); later levels relax on M
 //! itself and project along normal rays through a BVH of M (Sect. 4).
 //!
-//! The switch between the two is measured, not set: before each split in the sphere domain,
-//! every edge's midpoint is placed both ways — by F at the spherical midpoint of its endpoints'
-//! pre-images, and by P from the chord midpoint along the edge normal. A projection is
-//! *consistent* when it hits a front-facing face of M within half an edge length of the chord
-//! and lands within `switch_tolerance` edge lengths of F's answer. Once at least
-//! `switch_fraction` of the edges are consistent, S(i) is close enough to M and the remaining
-//! levels relax on the surface. From then on, any projection that misses, jumps (moves farther
-//! than its limit) or would fold a face falls back: new edge vertices take F's answer, relaxed
-//! vertices keep their previous position.
+//! The switch between the two is measured, not set: before each split, every edge's
+//! midpoint is placed both ways — by F at the spherical midpoint of its endpoints' pre-images,
+//! and by P from the chord midpoint along M's mean normal at the endpoints. A projection is
+//! *consistent* when the endpoints' normals on M agree, it hits a front-facing face of M
+//! within half an edge length, and the hit lies in the edge's lens (no farther than the edge
+//! length from either endpoint). Once at least `switch_fraction` of the edges are consistent,
+//! S(i) is close enough to M and this and the remaining levels relax on the surface; new edge
+//! vertices whose projection is inconsistent take F's answer.
+//!
+//! On the surface, a relaxed vertex whose projection misses or jumps (moves farther than its
+//! limit, or wanders more than `surface_leash` edge lengths from where the level started)
+//! takes the sphere-domain step instead, and a move that would turn a face against M is
+//! undone. The finest level ends with a local repair of slivers and folds (shape optimisation
+//! in the sphere domain, see [`WrapOptions::repair_sweeps`]).
 
 use crate::base::BaseMesh;
 use crate::kernels::{
