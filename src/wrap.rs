@@ -46,8 +46,9 @@ pub struct WrapOptions {
     pub sphere_steps: u32,
     /// Sweeps of shape optimisation in the sphere domain after the umbrella steps of each
     /// sphere level (and on S0). Improves angles, but at coarse levels it trades away
-    /// protrusions (measured: spot 1st-percentile angle 15.8° → 21.1°, Hausdorff 0.57% →
-    /// 0.77%; armadillo Hausdorff 3.0% → 5.6%). Default 0 (off).
+    /// protrusions (measured at level 5 with 5 sweeps, other options at their defaults: spot
+    /// 1st-percentile angle 14.7° → 19.9°, Hausdorff 0.51% → 0.60%; armadillo folded edges
+    /// 238 → 67, Hausdorff 2.75% → 4.30%). Default 0 (off).
     pub sphere_shape_sweeps: u32,
     /// Relaxation steps per level on the surface. Default 60.
     pub surface_steps: u32,
@@ -108,12 +109,14 @@ pub struct LevelStats {
     pub vertices: usize,
     pub faces: usize,
     pub domain: Domain,
-    /// Fraction of consistent edge projections measured before splitting this level (sphere
-    /// levels only; the switch criterion).
+    /// Fraction of consistent edge projections, measured on the level below before it was
+    /// split into this one (the switch criterion; none for level 0).
     pub consistent_fraction: Option<f64>,
-    /// New edge vertices placed by F because their projection failed.
+    /// New edge vertices placed by F because their projection was inconsistent (surface
+    /// levels).
     pub split_fallbacks: usize,
-    /// Relaxation moves rejected (miss, jump or fold) and kept at the old position.
+    /// Relaxation moves, summed over the steps, that fell back (a miss, jump or leash to the
+    /// sphere step; a fold to staying put).
     pub relax_fallbacks: usize,
     pub seconds: f64,
 }
