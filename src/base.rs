@@ -194,12 +194,11 @@ pub fn build(
         relax_steps += relax_round(&mut pts, &faces, &adj, &mut cells);
         let areas = cells.areas(faces.len());
         let cv = coefficient_of_variation(&areas);
-        let on_m = eval(&pts);
         let want_more = match opts.target_faces {
             Some(t) => faces.len() < t,
             None if faces.len() + 2 > opts.max_faces => false,
             None if cv > opts.cv_target => true,
-            None => wrap_cover(&on_m, &faces, area_m) < opts.min_cover,
+            None => wrap_cover(&eval(&pts), &faces, area_m) < opts.min_cover,
         };
         if !want_more {
             return BaseMesh {

@@ -498,6 +498,7 @@ fn sphere_step(
     kernels: &dyn Kernels,
     surfaces: &Surfaces,
     level: &Level,
+    positions: &[Vec4],
     density: &[f32],
     alpha: f32,
 ) -> (Vec<Vec4>, Vec<SurfacePoint>) {
@@ -509,17 +510,16 @@ fn sphere_step(
         alpha,
         shape: 0.0,
     };
-    let positions = level.positions();
-    let normals = level.normals();
+    // MODE_SPHERE reads no normals.
     kernels.relax(
         &params,
         &level.topo.ring_offsets,
         &level.topo.ring,
         &level.fan,
-        &positions,
+        positions,
         &level.pre,
         density,
-        &normals,
+        &[],
         &mut moved,
     );
     let mut evaluated = kernels.sphere_eval(&moved, &surfaces.sphere_bvh, &surfaces.surface);
@@ -543,13 +543,14 @@ fn relax_sphere(
     let mut rejected = 0;
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
+        let positions = level.positions();
         kernels.density(
             &level.topo.ring_offsets,
             &level.topo.ring,
-            &level.positions(),
+            &positions,
             &mut density,
         );
-        let (moved, evaluated) = sphere_step(kernels, surfaces, level, &density, alpha);
+        let (moved, evaluated) = sphere_step(kernels, surfaces, level, &positions, &density, alpha);
         for v in 0..level.points.len() {
             if evaluated[v].hit == 0 {
                 rejected += 1;
@@ -631,7 +632,7 @@ fn relax_surface(
         let mut candidate: Vec<SurfacePoint> = hits;
         let mut stayed = vec![false; n];
         if !missed.is_empty() {
-            let (_, by_sphere) = sphere_step(kernels, surfaces, level, &density, alpha);
+            let (_, by_sphere) = sphere_step(kernels, surfaces, level, &positions, &density, alpha);
             for &v in &missed {
                 candidate[v] = if by_sphere[v].hit == 1 {
                     by_sphere[v]

@@ -1,24 +1,11 @@
 //! Mesh I/O: round trips, every supported format variant, hostile input, and the real meshes.
 
+mod common;
+
 use glam::DVec3;
 use shrinkwrap::mesh::io::{read_mesh, read_mesh_from_bytes, write_atomically, write_mesh};
 use shrinkwrap::{Error, TriMesh};
-use std::path::{Path, PathBuf};
-
-fn meshes_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("SHRINKWRAP_MESHES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "skipping: mesh folder {} not found (set SHRINKWRAP_MESHES)",
-            dir.display()
-        );
-        None
-    }
-}
+use std::path::Path;
 
 /// A slightly irregular octahedron (coordinates that need all 17 digits).
 fn octahedron() -> TriMesh {
@@ -529,7 +516,9 @@ fn mutated_valid_files_never_panic() {
 
 #[test]
 fn real_meshes_load_with_readme_counts() {
-    let Some(dir) = meshes_dir() else { return };
+    let Some(dir) = common::meshes_dir() else {
+        return;
+    };
     let expect: &[(&str, usize, usize)] = &[
         ("decimated-knight.off", 502, 1000),
         ("spot.obj", 2930, 5856),
@@ -555,7 +544,9 @@ fn real_meshes_load_with_readme_counts() {
 
 #[test]
 fn real_meshes_round_trip() {
-    let Some(dir) = meshes_dir() else { return };
+    let Some(dir) = common::meshes_dir() else {
+        return;
+    };
     let tmp = tempfile::tempdir().unwrap();
     for name in ["horse.ply", "spot.obj", "fandisk.off"] {
         let m = read_mesh(&dir.join(name)).unwrap().mesh;
@@ -569,7 +560,9 @@ fn real_meshes_round_trip() {
 
 #[test]
 fn real_mesh_through_binary_stl_is_merged_back() {
-    let Some(dir) = meshes_dir() else { return };
+    let Some(dir) = common::meshes_dir() else {
+        return;
+    };
     let m = read_mesh(&dir.join("decimated-knight.off")).unwrap().mesh;
     let mut b = vec![0u8; 80];
     b.extend_from_slice(&(m.faces.len() as u32).to_le_bytes());

@@ -4,10 +4,12 @@
 //! the tests skip them with a message when the folder is absent.
 
 use glam::DVec3;
+mod common;
+
 use shrinkwrap::TriMesh;
+use shrinkwrap::mesh::{io::read_mesh, validate::validate};
 use shrinkwrap::sphere::{count_flips, parameterize, spherical_areas};
 use std::collections::HashMap;
-use std::path::PathBuf;
 use std::time::Instant;
 
 // ---- checks ------------------------------------------------------------------------------
@@ -67,65 +69,8 @@ fn check(name: &str, mesh: &TriMesh) -> f64 {
 
 // ---- generated shapes --------------------------------------------------------------------
 
-fn icosphere(levels: usize) -> TriMesh {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut pos: Vec<DVec3> = [
-        (-1.0, t, 0.0),
-        (1.0, t, 0.0),
-        (-1.0, -t, 0.0),
-        (1.0, -t, 0.0),
-        (0.0, -1.0, t),
-        (0.0, 1.0, t),
-        (0.0, -1.0, -t),
-        (0.0, 1.0, -t),
-        (t, 0.0, -1.0),
-        (t, 0.0, 1.0),
-        (-t, 0.0, -1.0),
-        (-t, 0.0, 1.0),
-    ]
-    .iter()
-    .map(|&(x, y, z)| DVec3::new(x, y, z).normalize())
-    .collect();
-    let mut faces: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
-    for _ in 0..levels {
-        let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
-        let mut nf = Vec::with_capacity(faces.len() * 4);
-        for &[a, b, c] in &faces {
-            let mut m = |x: u32, y: u32| {
-                *mid.entry((x.min(y), x.max(y))).or_insert_with(|| {
-                    pos.push(((pos[x as usize] + pos[y as usize]) * 0.5).normalize());
-                    (pos.len() - 1) as u32
-                })
-            };
-            let (ab, bc, ca) = (m(a, b), m(b, c), m(c, a));
-            nf.extend_from_slice(&[[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        faces = nf;
-    }
-    let m = TriMesh::new(pos, faces);
-    assert!(m.signed_volume() > 0.0);
-    m
+fn icosphere(levels: u32) -> TriMesh {
+    shrinkwrap::shapes::icosphere(levels)
 }
 
 fn subdivided_cube(k: i32) -> TriMesh {
@@ -288,154 +233,10 @@ fn noisy_sphere() {
 
 // ---- real meshes -------------------------------------------------------------------------
 
-fn mesh_dir() -> Option<PathBuf> {
-    let d = std::env::var_os("SHRINKWRAP_MESHES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
-    if d.is_dir() {
-        Some(d)
-    } else {
-        eprintln!(
-            "mesh folder {} absent: skipping the real-mesh tests",
-            d.display()
-        );
-        None
-    }
-}
-
-fn read_obj(text: &str) -> TriMesh {
-    let mut pos = Vec::new();
-    let mut faces = Vec::new();
-    for line in text.lines() {
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("v") => {
-                let c: Vec<f64> = it.take(3).map(|s| s.parse().unwrap()).collect();
-                pos.push(DVec3::new(c[0], c[1], c[2]));
-            }
-            Some("f") => {
-                let idx: Vec<u32> = it
-                    .map(|s| s.split('/').next().unwrap().parse::<i64>().unwrap())
-                    .map(|i| if i < 0 { pos.len() as i64 + i } else { i - 1 } as u32)
-                    .collect();
-                for k in 1..idx.len() - 1 {
-                    faces.push([idx[0], idx[k], idx[k + 1]]);
-                }
-            }
-            _ => {}
-        }
-    }
-    TriMesh::new(pos, faces)
-}
-
-fn read_off(text: &str) -> TriMesh {
-    let mut tok = text
-        .lines()
-        .map(|l| l.split('#').next().unwrap())
-        .flat_map(|l| l.split_whitespace());
-    assert_eq!(tok.next(), Some("OFF"));
-    let nv: usize = tok.next().unwrap().parse().unwrap();
-    let nf: usize = tok.next().unwrap().parse().unwrap();
-    let _ne = tok.next();
-    let mut num = || tok.next().unwrap().parse::<f64>().unwrap();
-    let pos = (0..nv).map(|_| DVec3::new(num(), num(), num())).collect();
-    let mut faces = Vec::new();
-    for _ in 0..nf {
-        let k = num() as usize;
-        let idx: Vec<u32> = (0..k).map(|_| num() as u32).collect();
-        for j in 1..k - 1 {
-            faces.push([idx[0], idx[j], idx[j + 1]]);
-        }
-    }
-    TriMesh::new(pos, faces)
-}
-
-/// Binary little-endian PLY with float vertex properties and either a `face` list (uchar/int)
-/// or a `tristrips` list (int/int, -1 between strips).
-fn read_ply(bytes: &[u8]) -> TriMesh {
-    let end = bytes
-        .windows(11)
-        .position(|w| w == b"end_header\n")
-        .unwrap()
-        + 11;
-    let header = std::str::from_utf8(&bytes[..end]).unwrap();
-    let mut nv = 0;
-    let mut nprops = 0;
-    let mut nelem_list = 0;
-    let mut list_kind = "";
-    let mut current = "";
-    for line in header.lines() {
-        let w: Vec<&str> = line.split_whitespace().collect();
-        match w.as_slice() {
-            ["element", "vertex", n] => {
-                nv = n.parse().unwrap();
-                current = "vertex";
-            }
-            ["element", kind, n] => {
-                nelem_list = n.parse().unwrap();
-                list_kind = if *kind == "face" { "face" } else { "tristrips" };
-                current = "list";
-            }
-            ["property", "float", _] if current == "vertex" => nprops += 1,
-            _ => {}
-        }
-    }
-    let f32_at = |o: usize| f32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
-    let i32_at = |o: usize| i32::from_le_bytes(bytes[o..o + 4].try_into().unwrap());
-    let mut o = end;
-    let mut pos = Vec::with_capacity(nv);
-    for _ in 0..nv {
-        pos.push(DVec3::new(
-            f32_at(o) as f64,
-            f32_at(o + 4) as f64,
-            f32_at(o + 8) as f64,
-        ));
-        o += 4 * nprops;
-    }
-    let mut faces = Vec::new();
-    for _ in 0..nelem_list {
-        if list_kind == "face" {
-            let k = bytes[o] as usize;
-            o += 1;
-            let idx: Vec<u32> = (0..k).map(|j| i32_at(o + 4 * j) as u32).collect();
-            o += 4 * k;
-            for j in 1..k - 1 {
-                faces.push([idx[0], idx[j], idx[j + 1]]);
-            }
-        } else {
-            let k = i32_at(o) as usize;
-            o += 4;
-            let idx: Vec<i32> = (0..k).map(|j| i32_at(o + 4 * j)).collect();
-            o += 4 * k;
-            for strip in idx.split(|&i| i < 0) {
-                for j in 0..strip.len().saturating_sub(2) {
-                    let (a, b, c) = (strip[j] as u32, strip[j + 1] as u32, strip[j + 2] as u32);
-                    if a == b || b == c || a == c {
-                        continue;
-                    }
-                    faces.push(if j % 2 == 0 { [a, b, c] } else { [b, a, c] });
-                }
-            }
-        }
-    }
-    let mut m = TriMesh::new(pos, faces);
-    if m.signed_volume() < 0.0 {
-        for f in &mut m.faces {
-            f.swap(1, 2);
-        }
-    }
-    m
-}
-
+/// A real mesh through the library's reader and validation (which flips horse.ply outward).
 fn load(name: &str) -> Option<TriMesh> {
-    let path = mesh_dir()?.join(name);
-    let m = if name.ends_with(".obj") {
-        read_obj(&std::fs::read_to_string(&path).unwrap())
-    } else if name.ends_with(".off") {
-        read_off(&std::fs::read_to_string(&path).unwrap())
-    } else {
-        read_ply(&std::fs::read(&path).unwrap())
-    };
+    let path = common::meshes_dir()?.join(name);
+    let (m, _) = validate(read_mesh(&path).unwrap().mesh).unwrap();
     assert!(m.signed_volume() > 0.0, "{name}: faces point inward");
     assert_eq!(m.euler_characteristic(), 2, "{name}: not genus 0");
     Some(m)

@@ -1,25 +1,11 @@
 //! Validation: every error from a small in-code mesh, the safe repairs, and the real meshes.
 
+mod common;
+
 use glam::DVec3;
 use shrinkwrap::mesh::io::read_mesh;
 use shrinkwrap::mesh::validate::validate;
 use shrinkwrap::{Error, TriMesh};
-use std::path::PathBuf;
-
-fn meshes_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("SHRINKWRAP_MESHES")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!(
-            "skipping: mesh folder {} not found (set SHRINKWRAP_MESHES)",
-            dir.display()
-        );
-        None
-    }
-}
 
 fn tetra() -> TriMesh {
     TriMesh::new(
@@ -367,7 +353,9 @@ fn duplicates_that_do_not_close_are_not_merged() {
 
 #[test]
 fn real_meshes_validate() {
-    let Some(dir) = meshes_dir() else { return };
+    let Some(dir) = common::meshes_dir() else {
+        return;
+    };
     let expect: &[(&str, usize, usize)] = &[
         ("decimated-knight.off", 502, 1000),
         ("spot.obj", 2930, 5856),
@@ -400,7 +388,9 @@ fn real_meshes_validate() {
 
 #[test]
 fn real_bad_meshes_are_rejected() {
-    let Some(dir) = meshes_dir() else { return };
+    let Some(dir) = common::meshes_dir() else {
+        return;
+    };
     let bad = dir.join("bad");
     let load = |n: &str| {
         read_mesh(&bad.join(n))
@@ -433,7 +423,9 @@ fn real_bad_meshes_are_rejected() {
 }
 #[test]
 fn real_bad_mesh_messages_say_what_and_where() {
-    let Some(dir) = meshes_dir() else { return };
+    let Some(dir) = common::meshes_dir() else {
+        return;
+    };
     for (n, want) in [
         ("bad/stanford-bunny.obj", "223 boundary edges in 5 holes"),
         (
