@@ -18,16 +18,24 @@
 //! S(i) is close enough to M and this and the remaining levels relax on the surface; new edge
 //! vertices whose projection is inconsistent take F's answer.
 //!
-//! On the surface, a relaxed vertex whose projection misses or jumps (moves farther than its
-//! limit, or wanders more than `surface_leash` edge lengths from where the level started)
-//! takes the sphere-domain step instead, and a move that would turn a face against M is
-//! undone. The finest level ends with a local repair of slivers and folds (shape optimisation
-//! in the sphere domain, see [`WrapOptions::repair_sweeps`]).
+//! On the surface, each step computes the umbrella-and-shape target of every vertex in the
+//! tangent plane of S (kernel `relax`), and brings it back onto M two ways: P along M's normal
+//! (kernel `project`) and a walk along M by the same displacement (kernel `walk`). P's point is
+//! taken where the two agree; where P misses or jumps to another sheet, the walk's. The moves
+//! are then applied one colour class at a time (no two neighbours move together), and a move
+//! is taken only if every face around the vertex still faces the way M does and stays
+//! positively oriented on the sphere, and if it passes the coverage bound
+//! ([`WrapOptions::fidelity`]): every vertex of M is owned by the face of S whose pre-image
+//! holds its pre-image, and the excess over the bound of their distances to their faces may
+//! not grow. A move that fails is retried at half and a quarter of its length. The finest
+//! level ends with a local repair of slivers and folds (shape optimisation in the sphere
+//! domain under the same checks, see [`WrapOptions::repair_sweeps`]).
 
 use crate::base::BaseMesh;
 use crate::kernels::{
     Kernels, MeshBvh, ProjectRay, RelaxParams, SurfacePoint, Vec4,
     relax::{MODE_SPHERE, MODE_SURFACE},
+    walk,
 };
 use crate::mesh::Topology;
 use crate::subdivide::{self, BaseParam};
@@ -50,31 +58,41 @@ pub struct WrapOptions {
     /// 1st-percentile angle 14.7° → 19.9°, Hausdorff 0.51% → 0.60%; armadillo folded edges
     /// 238 → 67, Hausdorff 2.75% → 4.30%). Default 0 (off).
     pub sphere_shape_sweeps: u32,
-    /// Relaxation steps per level on the surface. Default 60.
+    /// Relaxation steps per level on the surface. Default 30 (measured at level 5: 60 steps
+    /// gave the same distances and angles to within noise on armadillo, horse and knight, at
+    /// twice the time).
     pub surface_steps: u32,
-    /// Weight of the shape term (equilateral targets) in the surface relaxation, 0..1.
-    /// Default 0.3.
+    /// Weight of the shape term (equilateral targets) against the density-weighted umbrella
+    /// in the surface relaxation, 0..1. The umbrella alone is affine-invariant and keeps the
+    /// stretch the sphere map leaves; the shape term undoes some of it. Default 0.5.
     pub surface_shape: f32,
     /// On a surface level, the farthest a vertex may wander from where the level started, in
-    /// average edge lengths; a move beyond it falls back to the sphere step. Keeps the
-    /// membrane from sliding off thin protrusions (measured on horse.ply: Hausdorff 6.8% with
-    /// no limit, 1.9% at 0.5). Default 0.5.
+    /// average edge lengths; 0 = no limit. Before the coverage bound (`fidelity`) this was what
+    /// kept the membrane on thin protrusions (horse.ply: Hausdorff 6.8% with no limit, 1.9% at
+    /// 0.5); with it, a limit of 0.5 changes level-5 results only within noise. Default 0.
     pub surface_leash: f32,
     /// Sweeps of local repair on the finest level: the sphere-domain shape optimisation, run only
     /// on vertices near a face with an angle under `repair_angle` or a folded edge (and their
-    /// 1-rings). Measured at level 5 against no repair: armadillo folded edges 738 → 238, faces
-    /// under 5° 1724 → 1349, Hausdorff 2.35% → 2.75%; spot min angle 5.5° → 10.5°. Repairing
-    /// every level instead removes most folds (armadillo: 61) but is unstable on thin parts
-    /// (the demo shape's finger was shaved off: Hausdorff 17% at level 4), so only the finest
-    /// level is repaired. Default 10; 0 turns it off.
+    /// 1-rings), under the same coverage bound as the surface relaxation. Without the bound it
+    /// cost fidelity (armadillo level 5: Hausdorff 2.6% → 3.9%); with it, 30 sweeps at 20°
+    /// keep Hausdorff at 1.6% and take folded edges 438 → 82, faces under 5° 542 → 237.
+    /// Default 30; 0 turns it off.
     pub repair_sweeps: u32,
-    /// See `repair_sweeps`. Default 15°.
+    /// See `repair_sweeps`. Default 20°.
     pub repair_angle: f32,
     /// Weight of a tether, energy `tether · (distance moved / edge length)²`, that ties each
     /// repaired vertex to where the repair found it. Default 0 (off).
     pub repair_tether: f32,
     /// Fraction of consistent edge projections needed to move to the surface. Default 0.95.
     pub switch_fraction: f64,
+    /// Coverage bound of the surface relaxation and the repair, relative to M's diagonal
+    /// (our addition). Every vertex of M belongs to the face of S whose sphere pre-image holds
+    /// its own pre-image; a move of a vertex of S is taken only if the sum, over the vertices
+    /// of M its faces own, of the squared excess of their distance to their face over this
+    /// bound does not grow. Tangential relaxation otherwise slides S off thin protrusions
+    /// (level 5: armadillo Hausdorff 4.2% → 1.8%, horse 8.4% → 1.2% with the bound at 0.005).
+    /// 0 = unchecked. Default 0.005.
+    pub fidelity: f32,
 }
 
 impl Default for WrapOptions {
@@ -83,13 +101,14 @@ impl Default for WrapOptions {
             levels: 5,
             sphere_steps: 24,
             sphere_shape_sweeps: 0,
-            surface_steps: 60,
-            surface_shape: 0.3,
-            surface_leash: 0.5,
-            repair_sweeps: 10,
-            repair_angle: 15.0,
+            surface_steps: 30,
+            surface_shape: 0.5,
+            surface_leash: 0.0,
+            repair_sweeps: 30,
+            repair_angle: 20.0,
             repair_tether: 0.0,
             switch_fraction: 0.95,
+            fidelity: 0.005,
         }
     }
 }
@@ -144,6 +163,12 @@ pub struct Surfaces {
     pub sphere_bvh: MeshBvh,
     /// Area-weighted vertex normals of M, interpolated to give M's normal at any point.
     pub normals: Vec<Vec4>,
+    /// Face adjacency of M (for `walk`).
+    pub adjacency: Vec<[u32; 4]>,
+    /// Each vertex of M as a point on M (one of its faces, at that corner).
+    pub vertex_points: Vec<SurfacePoint>,
+    /// Length of M's bounding-box diagonal.
+    pub diagonal: f32,
 }
 
 impl Surfaces {
@@ -166,11 +191,33 @@ impl Surfaces {
             .iter()
             .map(|n| [n.x as f32, n.y as f32, n.z as f32, 0.0])
             .collect();
+        let adjacency = walk::adjacency(&surface_bvh.faces);
+        let mut vertex_points = vec![SurfacePoint::default(); surface.len()];
+        for (f, t) in mesh.faces.iter().enumerate() {
+            for (k, &v) in t.iter().enumerate() {
+                let uv = [(k == 1) as u32 as f32, (k == 2) as u32 as f32];
+                let p = surface[v as usize];
+                vertex_points[v as usize] = SurfacePoint {
+                    pos: [p[0], p[1], p[2]],
+                    face: f as u32,
+                    uv,
+                    t: 0.0,
+                    hit: 1,
+                };
+            }
+        }
+        let (lo, hi) = surface.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(v3(*p)), hi.max(v3(*p))),
+        );
         Self {
+            diagonal: (hi - lo).length(),
+            vertex_points,
             surface,
             surface_bvh,
             sphere_bvh,
             normals,
+            adjacency,
         }
     }
 
@@ -233,18 +280,36 @@ struct Level {
     fan: Vec<[u32; 2]>,
     points: Vec<SurfacePoint>,
     pre: Vec<Vec4>,
+    /// Colour classes: no two vertices of a class are neighbours.
+    classes: Vec<Vec<u32>>,
+    /// For each ring slot, the face whose opposite edge `fan` holds.
+    fan_face: Vec<u32>,
 }
 
 impl Level {
     fn new(faces: Vec<[u32; 3]>, points: Vec<SurfacePoint>, pre: Vec<Vec4>) -> Self {
         let topo = Topology::new(points.len(), &faces);
         let fan = topo.fan(&faces);
+        let classes = colour_classes(&topo, points.len());
+        let mut fill: Vec<u32> = topo.ring_offsets[..points.len()].to_vec();
+        let mut fan_face = vec![0u32; topo.ring.len()];
+        for (fi, f) in faces.iter().enumerate() {
+            for &v in f {
+                let slot = fill[v as usize];
+                if slot < topo.ring_offsets[v as usize + 1] {
+                    fan_face[slot as usize] = fi as u32;
+                    fill[v as usize] += 1;
+                }
+            }
+        }
         Self {
+            fan_face,
             faces,
             topo,
             fan,
             points,
             pre,
+            classes,
         }
     }
 
@@ -283,6 +348,32 @@ impl Level {
     }
 }
 
+/// Tuning hook for experiments: `SHRINKWRAP_WRAP=key=value,...` overrides options.
+fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
+    let mut o = opts.clone();
+    if let Ok(s) = std::env::var("SHRINKWRAP_WRAP") {
+        for kv in s.split(',') {
+            let Some((k, v)) = kv.split_once('=') else {
+                continue;
+            };
+            let Ok(x) = v.parse::<f64>() else { continue };
+            match k {
+                "sphere_steps" => o.sphere_steps = x as u32,
+                "sphere_shape_sweeps" => o.sphere_shape_sweeps = x as u32,
+                "surface_steps" => o.surface_steps = x as u32,
+                "shape" => o.surface_shape = x as f32,
+                "leash" => o.surface_leash = x as f32,
+                "repair" => o.repair_sweeps = x as u32,
+                "repair_angle" => o.repair_angle = x as f32,
+                "switch" => o.switch_fraction = x,
+                "fidelity" => o.fidelity = x as f32,
+                _ => {}
+            }
+        }
+    }
+    o
+}
+
 /// Run the shrink-wrap loop from the base mesh to level `opts.levels`.
 pub fn wrap(
     kernels: &dyn Kernels,
@@ -291,6 +382,7 @@ pub fn wrap(
     opts: &WrapOptions,
     progress: Progress,
 ) -> Result<Hierarchy> {
+    let opts = &opts_from_env(opts);
     let t0 = Instant::now();
     // S0 = F(C).
     let pre: Vec<Vec4> = base
@@ -311,6 +403,7 @@ pub fn wrap(
         surfaces,
         &mut level,
         opts.sphere_shape_sweeps,
+        None,
         None,
         None,
     );
@@ -360,6 +453,7 @@ pub fn wrap(
                     opts.sphere_shape_sweeps,
                     None,
                     None,
+                    None,
                 );
                 r
             }
@@ -375,6 +469,7 @@ pub fn wrap(
                 opts.repair_sweeps,
                 Some(&mask),
                 tether,
+                (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
             );
         }
         levels.push(level.mesh());
@@ -563,10 +658,12 @@ fn relax_sphere(
     rejected
 }
 
-/// Surface relaxation (Sect. 4): umbrella steps in M's tangent plane at each vertex, then P
-/// along M's normal there. A vertex whose projection misses or jumps takes the sphere-domain
-/// step instead; a move that would turn a face of S against M is undone. Returns the number of
-/// vertices that fell back (to the sphere step, or to staying put).
+/// Surface relaxation (Sect. 4): umbrella steps in the tangent plane of S at each vertex, then
+/// back onto M. P (along M's normal) gives the new point where it agrees with a walk along M
+/// by the same displacement; where P misses or jumps to another sheet, the walk's point is
+/// taken. A move that would turn a face of S against M, turn a pre-image triangle over on the
+/// sphere, or take a vertex farther than the leash from where the level started is undone.
+/// Returns the number of moves that did not take P's answer (the walk's, or staying put).
 fn relax_surface(
     kernels: &dyn Kernels,
     surfaces: &Surfaces,
@@ -580,6 +677,13 @@ fn relax_surface(
     let mut fell_back = 0;
     let anchor = level.positions();
     let leash = opts.surface_leash;
+    let tau = opts.fidelity * surfaces.diagonal;
+    let mut owner = if opts.fidelity > 0.0 {
+        locate(surfaces, level)
+    } else {
+        Vec::new()
+    };
+    let mut err = owner_errors(surfaces, level, &owner);
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         let positions = level.positions();
@@ -612,6 +716,15 @@ fn relax_surface(
             &own_normals,
             &mut moved,
         );
+        let disp: Vec<Vec4> = (0..n)
+            .map(|v| v4(v3(moved[v]) - v3(positions[v])))
+            .collect();
+        let walked = kernels.walk(
+            &level.points,
+            &disp,
+            &surfaces.surface_bvh,
+            &surfaces.adjacency,
+        );
         // A relaxed vertex may move at most half its average edge length along the normal.
         let rays: Vec<ProjectRay> = (0..n)
             .into_par_iter()
@@ -624,70 +737,272 @@ fn relax_surface(
             })
             .collect();
         let hits = kernels.project(&rays, &surfaces.surface_bvh);
-        let missed: Vec<usize> = (0..n)
-            .filter(|&v| {
-                hits[v].hit == 0 || (pos(&hits[v]) - v3(anchor[v])).length() > leash * density[v]
+        let mut candidate: Vec<SurfacePoint> = (0..n)
+            .map(|v| {
+                let w = walked[v];
+                let h = hits[v];
+                let tol = 0.25 * v3(disp[v]).length() + 0.05 * density[v];
+                if h.hit == 1 && (pos(&h) - pos(&w)).length() <= tol {
+                    h
+                } else {
+                    fell_back += 1;
+                    w
+                }
             })
             .collect();
-        let mut candidate: Vec<SurfacePoint> = hits;
-        let mut stayed = vec![false; n];
-        if !missed.is_empty() {
-            let (_, by_sphere) = sphere_step(kernels, surfaces, level, &positions, &density, alpha);
-            for &v in &missed {
-                candidate[v] = if by_sphere[v].hit == 1 {
-                    by_sphere[v]
-                } else {
-                    level.points[v]
-                };
-                stayed[v] = by_sphere[v].hit == 0;
+        // Apply the moves one colour class at a time (no two neighbours move together, so
+        // each face changes by at most one corner and the check below is exact). A move that
+        // would turn a face of S against M or over on the sphere (where it was not so before)
+        // is retried at half length, twice, then dropped.
+        let mut pending: Vec<bool> = (0..n)
+            .map(|v| {
+                leash <= 0.0 || (pos(&candidate[v]) - v3(anchor[v])).length() <= leash * density[v]
+            })
+            .collect();
+        let mut scale = 1.0f32;
+        for attempt in 0..3 {
+            if attempt > 0 {
+                scale *= 0.5;
+                let retry: Vec<usize> = (0..n).filter(|&v| pending[v]).collect();
+                if retry.is_empty() {
+                    break;
+                }
+                let from: Vec<SurfacePoint> = retry.iter().map(|&v| level.points[v]).collect();
+                let d: Vec<Vec4> = retry.iter().map(|&v| v4(v3(disp[v]) * scale)).collect();
+                let again = kernels.walk(&from, &d, &surfaces.surface_bvh, &surfaces.adjacency);
+                for (i, &v) in retry.iter().enumerate() {
+                    candidate[v] = again[i];
+                }
             }
-        }
-        // Undo moves that turn a face of S against M (a fold), unless it was folded before.
-        for _ in 0..4 {
-            let bad = new_folds(surfaces, &level.faces, &level.points, &candidate);
-            if bad.is_empty() {
-                break;
-            }
-            for f in bad {
-                for &v in &level.faces[f] {
-                    candidate[v as usize] = level.points[v as usize];
-                    stayed[v as usize] = true;
+            for class in &level.classes {
+                let points = &level.points;
+                let pre = &level.pre;
+                let owned = (!owner.is_empty()).then(|| by_face(&owner, level.faces.len()));
+                let ok: Vec<Option<Reassigned>> = class
+                    .par_iter()
+                    .map(|&v| {
+                        let v = v as usize;
+                        if !pending[v]
+                            || !move_keeps_fan(surfaces, level, v, &candidate[v], points, pre)
+                        {
+                            return None;
+                        }
+                        match &owned {
+                            Some(owned) => {
+                                coverage_move(surfaces, level, v, &candidate[v], owned, &err, tau)
+                            }
+                            None => Some(Vec::new()),
+                        }
+                    })
+                    .collect();
+                for (i, &v) in class.iter().enumerate() {
+                    if let Some(reassigned) = &ok[i] {
+                        let v = v as usize;
+                        level.points[v] = candidate[v];
+                        level.pre[v] = surfaces.pre_image(&candidate[v]);
+                        pending[v] = false;
+                        for &(m, f, e) in reassigned {
+                            owner[m as usize] = f;
+                            err[m as usize] = e;
+                        }
+                    }
                 }
             }
         }
-        fell_back += missed.len() + stayed.iter().filter(|&&s| s).count();
-        for v in 0..n {
-            if !stayed[v] {
-                level.pre[v] = surfaces.pre_image(&candidate[v]);
-            }
-        }
-        level.points = candidate;
+        fell_back += pending.iter().filter(|&&p| p).count();
     }
     fell_back
 }
 
-/// How well face `f` of S agrees with M: its normal dotted with M's normals at its corners.
-#[inline]
-fn facing(surfaces: &Surfaces, f: [u32; 3], p: &[SurfacePoint]) -> f32 {
-    let (a, b, c) = (&p[f[0] as usize], &p[f[1] as usize], &p[f[2] as usize]);
-    let n = (pos(b) - pos(a)).cross(pos(c) - pos(a));
-    let m = surfaces.normal_at(a) + surfaces.normal_at(b) + surfaces.normal_at(c);
-    n.dot(m)
+/// Vertices of M given to another face of S by a move: (vertex, face, distance to it).
+type Reassigned = Vec<(u32, u32, f32)>;
+
+/// For each vertex of M, the face of S whose sphere pre-image holds the vertex's own
+/// (`NO_FACE` where none was found).
+fn locate(surfaces: &Surfaces, level: &Level) -> Vec<u32> {
+    let bvh = MeshBvh::new(level.pre.clone(), &level.faces);
+    let positions = level.positions();
+    crate::kernels::sphere_eval(&surfaces.sphere_bvh.vertices, &bvh, &positions)
+        .iter()
+        .map(|h| {
+            if h.hit == 1 {
+                h.face
+            } else {
+                crate::kernels::NO_FACE
+            }
+        })
+        .collect()
 }
 
-/// Faces that the move from `before` to `after` turns against M (facing was positive, is not).
-fn new_folds(
-    surfaces: &Surfaces,
-    faces: &[[u32; 3]],
-    before: &[SurfacePoint],
-    after: &[SurfacePoint],
-) -> Vec<usize> {
-    faces
+/// Distance from each vertex of M to the flat face of S that owns it (0 where none does).
+fn owner_errors(surfaces: &Surfaces, level: &Level, owner: &[u32]) -> Vec<f32> {
+    owner
         .par_iter()
         .enumerate()
-        .filter(|&(_, &f)| facing(surfaces, f, after) <= 0.0 && facing(surfaces, f, before) > 0.0)
-        .map(|(i, _)| i)
+        .map(|(m, &f)| {
+            if f == crate::kernels::NO_FACE {
+                return 0.0;
+            }
+            let t = level.faces[f as usize];
+            point_triangle_distance(
+                v3(surfaces.surface[m]),
+                pos(&level.points[t[0] as usize]),
+                pos(&level.points[t[1] as usize]),
+                pos(&level.points[t[2] as usize]),
+            )
+        })
         .collect()
+}
+
+/// Euclidean distance from `p` to the triangle (a, b, c) (Ericson, Real-Time Collision
+/// Detection, 5.1.5).
+#[inline]
+fn point_triangle_distance(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> f32 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return ap.length();
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return bp.length();
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (ap - ab * v).length();
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return cp.length();
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (ap - ac * w).length();
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (bp - (c - b) * w).length();
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let (v, w) = (vb * denom, vc * denom);
+    (ap - ab * v - ac * w).length()
+}
+
+/// The vertices of M owned by each face of S, as CSR (offsets, items).
+fn by_face(owner: &[u32], faces: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut offsets = vec![0u32; faces + 1];
+    for &f in owner {
+        if (f as usize) < faces {
+            offsets[f as usize + 1] += 1;
+        }
+    }
+    for i in 0..faces {
+        offsets[i + 1] += offsets[i];
+    }
+    let mut fill = offsets.clone();
+    let mut items = vec![0u32; offsets[faces] as usize];
+    for (m, &f) in owner.iter().enumerate() {
+        if (f as usize) < faces {
+            items[fill[f as usize] as usize] = m as u32;
+            fill[f as usize] += 1;
+        }
+    }
+    (offsets, items)
+}
+
+/// Coverage check of moving vertex `v` to `to`: the vertices of M owned by the faces around
+/// `v` are re-assigned among those faces (their union on the sphere does not change), and the
+/// sum of squared excesses over `tau` of their distances to their flat faces of S may not
+/// grow (`err` holds the current distances). Returns the re-assignments with their new
+/// distances when the move passes.
+#[allow(clippy::too_many_arguments)]
+fn coverage_move(
+    surfaces: &Surfaces,
+    level: &Level,
+    v: usize,
+    to: &SurfacePoint,
+    owned: &(Vec<u32>, Vec<u32>),
+    err: &[f32],
+    tau: f32,
+) -> Option<Reassigned> {
+    let (lo, hi) = (
+        level.topo.ring_offsets[v] as usize,
+        level.topo.ring_offsets[v + 1] as usize,
+    );
+    let sp = &surfaces.sphere_bvh.vertices;
+    let mp = &surfaces.surface;
+    let to_pre = v3(surfaces.pre_image(to));
+    let to_pos = pos(to);
+    let excess = |e: f32| (e - tau).max(0.0).powi(2);
+    let mut old_err = 0.0f32;
+    let mut new_err = 0.0f32;
+    let mut out = Vec::new();
+    for k in lo..hi {
+        let f = level.fan_face[k] as usize;
+        for &m in &owned.1[owned.0[f] as usize..owned.0[f + 1] as usize] {
+            old_err += excess(err[m as usize]);
+            let pm = v3(mp[m as usize]);
+            let sm = v3(sp[m as usize]);
+            // New owner: the fan face holding its pre-image with v at `to`.
+            let mut best = (f32::NEG_INFINITY, lo);
+            for j in lo..hi {
+                let [a, b] = level.fan[j];
+                let (sa, sb) = (v3(level.pre[a as usize]), v3(level.pre[b as usize]));
+                let score = to_pre
+                    .cross(sa)
+                    .dot(sm)
+                    .min(sa.cross(sb).dot(sm))
+                    .min(sb.cross(to_pre).dot(sm));
+                if score > best.0 {
+                    best = (score, j);
+                }
+            }
+            let [a, b] = level.fan[best.1];
+            let e1 = point_triangle_distance(
+                pm,
+                to_pos,
+                pos(&level.points[a as usize]),
+                pos(&level.points[b as usize]),
+            );
+            new_err += excess(e1);
+            out.push((m, level.fan_face[best.1], e1));
+        }
+    }
+    (new_err <= old_err).then_some(out)
+}
+
+/// Whether moving vertex `v` to `to` keeps every face around it facing the way M does and
+/// positively oriented on the sphere, where it was so before.
+fn move_keeps_fan(
+    surfaces: &Surfaces,
+    level: &Level,
+    v: usize,
+    to: &SurfacePoint,
+    points: &[SurfacePoint],
+    pre: &[Vec4],
+) -> bool {
+    let (lo, hi) = (
+        level.topo.ring_offsets[v] as usize,
+        level.topo.ring_offsets[v + 1] as usize,
+    );
+    let from = &points[v];
+    let (s_from, s_to) = (v3(pre[v]), v3(surfaces.pre_image(to)));
+    let (n_from, n_to) = (surfaces.normal_at(from), surfaces.normal_at(to));
+    level.fan[lo..hi].iter().all(|&[a, b]| {
+        let (pa, pb) = (&points[a as usize], &points[b as usize]);
+        let m = surfaces.normal_at(pa) + surfaces.normal_at(pb);
+        let facing =
+            |p: &SurfacePoint, n: Vec3| (pos(pa) - pos(p)).cross(pos(pb) - pos(p)).dot(m + n);
+        let (sa, sb) = (v3(pre[a as usize]), v3(pre[b as usize]));
+        let orient = |s: Vec3| (sa - s).cross(sb - s).dot(s + sa + sb);
+        (facing(to, n_to) > 0.0 || facing(from, n_from) <= 0.0)
+            && (orient(s_to) > 0.0 || orient(s_from) <= 0.0)
+    })
 }
 
 /// Shape quality of the faces around a vertex at `p`, measured in the plane normal to `n`
@@ -764,13 +1079,19 @@ fn optimize_sphere(
     sweeps: u32,
     only: Option<&[bool]>,
     tether: Option<f32>,
+    fidelity: Option<f32>,
 ) -> usize {
     let tether = tether.unwrap_or(0.0);
     if sweeps == 0 {
         return 0;
     }
+    let mut owner = match fidelity {
+        Some(_) => locate(surfaces, level),
+        None => Vec::new(),
+    };
+    let mut err = owner_errors(surfaces, level, &owner);
     let n = level.points.len();
-    let mut classes = colour_classes(&level.topo, n);
+    let mut classes = level.classes.clone();
     if let Some(mask) = only {
         for c in classes.iter_mut() {
             c.retain(|&v| mask[v as usize]);
@@ -837,7 +1158,11 @@ fn optimize_sphere(
             let fan = &level.fan;
             let density = &density;
             let own = &own;
-            let decisions: Vec<Option<usize>> = class
+            let owned = fidelity.map(|_| by_face(&owner, level.faces.len()));
+            let owned = &owned;
+            let err_ref = &err;
+            let lvl = &*level;
+            let decisions: Vec<Option<(usize, Reassigned)>> = class
                 .par_iter()
                 .enumerate()
                 .map(|(i, &v)| {
@@ -855,27 +1180,43 @@ fn optimize_sphere(
                         |p: Vec3| tether * ((p - start[v]).length() / target.max(1e-30)).powi(2);
                     let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target)
                         + tie(pos(here));
-                    let mut best = (e0 * (1.0 - 1e-4), None);
-                    for k in 0..=DIRS {
+                    let mut better: Vec<(f32, usize)> = (0..=DIRS)
+                        .filter_map(|k| {
+                            let c = &evals[i * (DIRS + 1) + k];
+                            if c.hit == 0 {
+                                return None;
+                            }
+                            let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target)
+                                + tie(pos(c));
+                            (e < e0 * (1.0 - 1e-4)).then_some((e, k))
+                        })
+                        .collect();
+                    better.sort_by(|a, b| a.0.total_cmp(&b.0));
+                    better.into_iter().find_map(|(_, k)| {
                         let c = &evals[i * (DIRS + 1) + k];
-                        if c.hit == 0 {
-                            continue;
+                        match (fidelity, owned) {
+                            (Some(tau), Some(owned)) => {
+                                if !move_keeps_fan(surfaces, lvl, v, c, points, &lvl.pre) {
+                                    return None;
+                                }
+                                coverage_move(surfaces, lvl, v, c, owned, err_ref, tau)
+                                    .map(|r| (k, r))
+                            }
+                            _ => Some((k, Vec::new())),
                         }
-                        let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target)
-                            + tie(pos(c));
-                        if e < best.0 {
-                            best = (e, Some(k));
-                        }
-                    }
-                    best.1
+                    })
                 })
                 .collect();
             for (i, &v) in class.iter().enumerate() {
                 let v = v as usize;
-                match decisions[i] {
-                    Some(k) => {
+                match &decisions[i] {
+                    Some((k, reassigned)) => {
                         level.pre[v] = queries[i * (DIRS + 1) + k];
                         level.points[v] = evals[i * (DIRS + 1) + k];
+                        for &(m, f, e) in reassigned {
+                            owner[m as usize] = f;
+                            err[m as usize] = e;
+                        }
                         accepted += 1;
                     }
                     None => step[v] *= 0.5,

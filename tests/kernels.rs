@@ -219,3 +219,162 @@ fn density_is_the_mean_edge_length() {
         assert!((x - edge).abs() < 1e-6);
     }
 }
+
+/// The cube [-1, 1]^3 as 12 outward triangles.
+fn cube() -> TriMesh {
+    let mut positions = Vec::new();
+    for i in 0..8u32 {
+        positions.push(DVec3::new(
+            if i & 1 == 1 { 1.0 } else { -1.0 },
+            if i & 2 == 2 { 1.0 } else { -1.0 },
+            if i & 4 == 4 { 1.0 } else { -1.0 },
+        ));
+    }
+    let quads = [
+        [0, 2, 3, 1], // z = -1
+        [4, 5, 7, 6], // z = +1
+        [0, 1, 5, 4], // y = -1
+        [2, 6, 7, 3], // y = +1
+        [0, 4, 6, 2], // x = -1
+        [1, 3, 7, 5], // x = +1
+    ];
+    let faces = quads
+        .iter()
+        .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
+        .collect();
+    TriMesh::new(positions, faces)
+}
+
+/// The point of `mesh` at `p`, found by brute force over its faces.
+fn point_on(bvh: &MeshBvh, p: Vec3) -> SurfacePoint {
+    for f in 0..bvh.faces.len() as u32 {
+        let [a, b, c] = bvh.triangle(f);
+        let (e1, e2, d) = (b - a, c - a, p - a);
+        let n = e1.cross(e2);
+        if n.dot(d).abs() > 1e-6 * n.length() {
+            continue;
+        }
+        let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+        let (r1, r2) = (d.dot(e1), d.dot(e2));
+        let det = d11 * d22 - d12 * d12;
+        let u = (d22 * r1 - d12 * r2) / det;
+        let v = (d11 * r2 - d12 * r1) / det;
+        if u >= -1e-6 && v >= -1e-6 && u + v <= 1.0 + 1e-6 {
+            return SurfacePoint {
+                pos: p.to_array(),
+                face: f,
+                uv: [u, v],
+                t: 0.0,
+                hit: 1,
+            };
+        }
+    }
+    panic!("{p} is not on the mesh");
+}
+
+#[test]
+fn walk_unfolds_over_edges_and_stays_on_the_mesh() {
+    let m = cube();
+    let bvh = MeshBvh::new(m.positions.iter().map(|&p| to4(p)).collect(), &m.faces);
+    let faces4: Vec<[u32; 4]> = bvh.faces.clone();
+    let adjacency = kernels::walk::adjacency(&faces4);
+    assert!(
+        adjacency
+            .iter()
+            .all(|a| a[..3].iter().all(|&g| g != NO_FACE))
+    );
+    // From the centre of the top face, 2 units along +x: 1 to the edge, then 1 down the side;
+    // a move within the top face; no move; across another edge; and a move with a normal
+    // part.
+    let cases = [
+        (
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+        ),
+        (
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.5, 0.25, 0.0),
+            Vec3::new(0.5, 0.25, 1.0),
+        ),
+        (
+            Vec3::new(0.2, -0.3, 1.0),
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.2, -0.3, 1.0),
+        ),
+        // Across the edge y = -1 onto the side, 0.5 past it.
+        (
+            Vec3::new(0.3, 0.0, 1.0),
+            Vec3::new(0.0, -1.5, 0.0),
+            Vec3::new(0.3, -1.0, 0.5),
+        ),
+        // A displacement with a normal part: only its tangential part is walked.
+        (
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.5, 0.0, 3.0),
+            Vec3::new(0.5, 0.0, 1.0),
+        ),
+    ];
+    let points: Vec<SurfacePoint> = cases.iter().map(|c| point_on(&bvh, c.0)).collect();
+    let disp: Vec<Vec4> = cases.iter().map(|c| [c.1.x, c.1.y, c.1.z, 0.0]).collect();
+    let out = kernels::walk::walk(&points, &disp, &bvh, &adjacency);
+    for (i, (o, c)) in out.iter().zip(&cases).enumerate() {
+        let got = Vec3::from_array(o.pos);
+        assert!(
+            (got - c.2).length() < 1e-4,
+            "case {i}: walked to {got}, expected {}",
+            c.2
+        );
+        assert_eq!(o.hit, 1, "case {i}: the walk stopped early");
+        // The result is a point of its face, by its own barycentric coordinates.
+        let [a, b, cc] = bvh.triangle(o.face);
+        let q = a * (1.0 - o.uv[0] - o.uv[1]) + b * o.uv[0] + cc * o.uv[1];
+        assert!((q - got).length() < 1e-5, "case {i}: position off its face");
+    }
+}
+
+#[test]
+fn walk_on_a_sphere_moves_by_the_displacement_length() {
+    // On a fine icosphere, short walks along the tangent plane end about |d| away (chord and
+    // arc differ by O(|d|^3)), always on the mesh.
+    let m = shapes::icosphere(4);
+    let bvh = MeshBvh::new(m.positions.iter().map(|&p| to4(p)).collect(), &m.faces);
+    let adjacency = kernels::walk::adjacency(&bvh.faces);
+    let mut rng = Rng(7);
+    let mut points = Vec::new();
+    let mut disp = Vec::new();
+    for _ in 0..200 {
+        let f = (rng.next() * bvh.faces.len() as f64) as u32 % bvh.faces.len() as u32;
+        let (u, v) = (rng.next() as f32 * 0.5, rng.next() as f32 * 0.5);
+        let [a, b, c] = bvh.triangle(f);
+        let p = a * (1.0 - u - v) + b * u + c * v;
+        points.push(SurfacePoint {
+            pos: p.to_array(),
+            face: f,
+            uv: [u, v],
+            t: 0.0,
+            hit: 1,
+        });
+        let n = (b - a).cross(c - a).normalize();
+        let r = rng.unit();
+        let r = Vec3::new(r.x as f32, r.y as f32, r.z as f32);
+        let t = n.cross(r).normalize() * (0.05 + 0.2 * rng.next() as f32);
+        disp.push([t.x, t.y, t.z, 0.0]);
+    }
+    let out = kernels::walk::walk(&points, &disp, &bvh, &adjacency);
+    for (i, o) in out.iter().enumerate() {
+        let d = Vec3::new(disp[i][0], disp[i][1], disp[i][2]).length();
+        let moved = (Vec3::from_array(o.pos) - Vec3::from_array(points[i].pos)).length();
+        assert_eq!(o.hit, 1);
+        assert!((o.t - d).abs() < 1e-3 * d.max(1.0), "walked {} of {d}", o.t);
+        assert!(
+            moved <= d * 1.001 && moved >= d * 0.95,
+            "moved {moved} for {d}"
+        );
+        let r = Vec3::from_array(o.pos).length();
+        assert!(
+            (0.98..=1.0 + 1e-5).contains(&r),
+            "off the icosphere: radius {r}"
+        );
+    }
+}

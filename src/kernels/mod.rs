@@ -8,12 +8,14 @@
 //! - [`relax`]: density-weighted umbrella relaxation, paper eq. (1), Jacobi style;
 //! - [`sphere_eval`]: F(q') for points q' on the sphere, by a ray from the centre into M';
 //! - [`project`]: the projection operator P, nearest hit on M along the normal line;
+//! - [`walk`]: move a point along M by a tangent displacement, face to face;
 //! - [`bvh`]: the BVH layout both ray kernels traverse (an obvhs `Bvh2`, uploaded as is).
 
 pub mod bvh;
 pub mod project;
 pub mod relax;
 pub mod sphere_eval;
+pub mod walk;
 
 pub use bvh::{BvhNode, MeshBvh};
 pub use project::{ProjectRay, project};
@@ -85,6 +87,17 @@ pub trait Kernels: Sync {
     ) -> Vec<SurfacePoint>;
     /// `project`: P along each ray.
     fn project(&self, rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint>;
+    /// `walk`: each point moved along M by its displacement. The CPU reference unless a
+    /// backend has its own.
+    fn walk(
+        &self,
+        points: &[SurfacePoint],
+        disp: &[Vec4],
+        mesh: &MeshBvh,
+        adjacency: &[[u32; 4]],
+    ) -> Vec<SurfacePoint> {
+        walk::walk(points, disp, mesh, adjacency)
+    }
 }
 
 /// The CPU backend: runs the references on all cores (rayon).

@@ -2,6 +2,12 @@
 //! placed on the sphere and the vertex splits are replayed in reverse, each new vertex placed
 //! inside the kernel of its ring (so no face ever flips), then improved by flip-free moves
 //! that lower the L2 stretch of its faces (Sander et al. 2001, as used by Praun & Hoppe 2003).
+//!
+//! Departure: the energy adds to the L2 stretch its inverse (the Dirichlet energy of
+//! M -> sphere), weighted so that the sum is the symmetric Dirichlet energy of the map scaled
+//! to M's area. L2 stretch alone tolerates shear, and the sampling of M that the sphere map
+//! induces inherits it: at level 5, faces under 5° went 1914 → 133 on hammer.obj and
+//! 1328 → 397 on armadillo.obj, with the area distortion no worse than before.
 
 use super::simplify::Hierarchy;
 use glam::{DVec2, DVec3};
@@ -44,6 +50,10 @@ pub(crate) struct Params {
     pub final_sweeps: usize,
     /// Local stretch iterations for a newly inserted vertex.
     pub insert_iters: usize,
+    /// Weight κ of the inverse stretch (the Dirichlet energy of M -> sphere) beside the L2
+    /// stretch; κ = 1 makes the energy the symmetric Dirichlet energy of the map scaled to
+    /// M's area, which penalises shear as well as compression.
+    pub inverse_stretch: f64,
 }
 
 impl Default for Params {
@@ -53,6 +63,7 @@ impl Default for Params {
             growth: 1.5,
             final_sweeps: 8,
             insert_iters: 4,
+            inverse_stretch: 1.0,
         }
     }
 }
@@ -75,6 +86,7 @@ fn face_stretch(
     p2: DVec3,
     p3: DVec3,
     w: f64,
+    dw: f64,
 ) -> Option<(f64, DVec2)> {
     let (s1, t1) = (q1.x, q1.y);
     let (s2, t2, s3, t3) = (q2.x, q2.y, q3.x, q3.y);
@@ -86,13 +98,15 @@ fn face_stretch(
     let nt = p2 * (s1 - s3) + p3 * (s2 - s1);
     let nn = ns.length_squared() + nt.length_squared();
     let inv = 1.0 / dd;
-    let e = 0.5 * w * nn * inv * inv;
+    // The inverse stretch nn / 4w² (the Dirichlet energy of M -> sphere), weighted by `dw`.
+    let h = 0.5 * dw / w;
+    let e = 0.5 * w * nn * inv * inv + h * nn;
     let dn_ds = 2.0 * nt.dot(p2 - p3);
     let dn_dt = 2.0 * ns.dot(p3 - p2);
     let k = 0.5 * w * inv * inv;
     let g = DVec2::new(
-        k * (dn_ds - 2.0 * nn * (t2 - t3) * inv),
-        k * (dn_dt - 2.0 * nn * (s3 - s2) * inv),
+        k * (dn_ds - 2.0 * nn * (t2 - t3) * inv) + h * dn_ds,
+        k * (dn_dt - 2.0 * nn * (s3 - s2) * inv) + h * dn_dt,
     );
     Some((e, g))
 }
@@ -100,14 +114,17 @@ fn face_stretch(
 /// The fan of the free vertex: its outer sphere points, the 3D edge vectors on M from the free
 /// vertex, and the surface areas of its faces.
 pub(crate) struct Local {
+    /// Weight of the inverse-stretch term (0: pure L2 stretch).
+    pub dw: f64,
     y: Vec<[DVec3; 2]>,
     d: Vec<[DVec3; 2]>,
     w: Vec<f64>,
 }
 
 impl Local {
-    pub(crate) fn new() -> Self {
+    pub(crate) fn new(dw: f64) -> Self {
         Self {
+            dw,
             y: Vec::with_capacity(16),
             d: Vec::with_capacity(16),
             w: Vec::with_capacity(16),
@@ -138,7 +155,7 @@ impl Local {
             let q2 = DVec2::new(ey.dot(f1), ey.dot(f2));
             let q3 = DVec2::new(ez.dot(f1), ez.dot(f2));
             let [p2, p3] = self.d[i];
-            let (ef, gf) = face_stretch(DVec2::ZERO, q2, q3, p2, p3, self.w[i])?;
+            let (ef, gf) = face_stretch(DVec2::ZERO, q2, q3, p2, p3, self.w[i], self.dw)?;
             e += ef;
             if grad {
                 g += gf.x * f1 + gf.y * f2;
@@ -293,11 +310,12 @@ fn global_sweeps(
     alive: &[bool],
     sp: &mut [DVec3],
     mp: &[DVec3],
+    dw: f64,
 ) {
     let n = sp.len();
     let fans = Fans::build(n, faces, alive);
     let classes = colour_classes(active, &fans, n);
-    let mk = Local::new;
+    let mk = || Local::new(dw);
     let mut newpos: Vec<DVec3> = Vec::new();
     for _ in 0..sweeps {
         for class in &classes {
@@ -404,6 +422,17 @@ pub(crate) fn embed(
 ) -> Result<Vec<DVec3>, String> {
     let n = mp.len();
     let nf = h.faces.len();
+    // Weight of the inverse-stretch term: kappa * s^4 / 4 with s^2 = area(M) / 4 pi, so that
+    // both terms are equal for a map that scales areas uniformly without shear.
+    let area: f64 = orig
+        .iter()
+        .map(|&[a, b, c]| {
+            let (a, b, c) = (mp[a as usize], mp[b as usize], mp[c as usize]);
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum();
+    let s2 = area / (4.0 * std::f64::consts::PI);
+    let dw = params.inverse_stretch * s2 * s2 / 4.0;
     let mut faces = h.faces.clone();
     let mut alive = vec![false; nf];
     let mut sp = vec![DVec3::ZERO; n];
@@ -448,7 +477,7 @@ pub(crate) fn embed(
     let mut active = verts.clone();
     let mut next_level = 16.0f64;
     let mut opp: Vec<[u32; 2]> = Vec::with_capacity(32);
-    let mut local = Local::new();
+    let mut local = Local::new(dw);
     for c in h.collapses.iter().rev() {
         let (v, u) = (c.v, c.u);
         opp.clear();
@@ -492,7 +521,7 @@ pub(crate) fn embed(
             let taper = (TAPER_FROM / active.len() as f64).sqrt().min(1.0);
             let sweeps = ((params.level_sweeps as f64 * taper).round() as usize)
                 .max(params.level_sweeps.min(6));
-            global_sweeps(sweeps, &active, &faces, &alive, &mut sp, mp);
+            global_sweeps(sweeps, &active, &faces, &alive, &mut sp, mp, dw);
             next_level = active.len() as f64 * params.growth;
         }
     }
@@ -502,7 +531,15 @@ pub(crate) fn embed(
     if faces != orig || alive.iter().any(|&a| !a) {
         return Err("replaying the vertex splits did not restore the input connectivity".into());
     }
-    global_sweeps(params.final_sweeps, &active, &faces, &alive, &mut sp, mp);
+    global_sweeps(
+        params.final_sweeps,
+        &active,
+        &faces,
+        &alive,
+        &mut sp,
+        mp,
+        dw,
+    );
     Ok(sp)
 }
 
@@ -515,7 +552,7 @@ mod tests {
         let (q2, q3) = (DVec2::new(1.0, 0.1), DVec2::new(-0.2, 0.9));
         let (p2, p3) = (DVec3::new(1.0, 0.2, 0.1), DVec3::new(0.1, 1.3, -0.2));
         let q = DVec2::new(0.05, -0.03);
-        let f = |q1: DVec2| face_stretch(q1, q2, q3, p2, p3, 0.7).unwrap();
+        let f = |q1: DVec2| face_stretch(q1, q2, q3, p2, p3, 0.7, 0.3).unwrap();
         let g = f(q).1;
         let h = 1e-6;
         let gx = (f(q + DVec2::new(h, 0.0)).0 - f(q - DVec2::new(h, 0.0)).0) / (2.0 * h);

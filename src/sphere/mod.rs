@@ -92,7 +92,8 @@ pub fn parameterize(mesh: &TriMesh) -> Result<SphereMap> {
 }
 
 /// Tuning hook for experiments: `SHRINKWRAP_SPHERE_PARAMS=level_sweeps,growth,final_sweeps,insert_iters`
-/// (default 20,1.5,8,4). `SHRINKWRAP_SPHERE_TRACE=1` prints the stage timings.
+/// (default 20,1.5,8,4); `SHRINKWRAP_SPHERE_DIRICHLET=κ` sets the inverse-stretch weight
+/// (default 1). `SHRINKWRAP_SPHERE_TRACE=1` prints the stage timings.
 fn params_from_env() -> embed::Params {
     let mut p = embed::Params::default();
     if let Ok(s) = std::env::var("SHRINKWRAP_SPHERE_PARAMS") {
@@ -103,8 +104,15 @@ fn params_from_env() -> embed::Params {
                 growth: v[1],
                 final_sweeps: v[2] as usize,
                 insert_iters: v[3] as usize,
+                ..p
             };
         }
+    }
+    if let Some(k) = std::env::var("SHRINKWRAP_SPHERE_DIRICHLET")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        p.inverse_stretch = k;
     }
     p
 }
