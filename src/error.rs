@@ -88,6 +88,45 @@ pub enum Error {
         stage: &'static str,
         message: String,
     },
+
+    // ---- rendering ---------------------------------------------------------------------------
+    #[error(
+        "no GPU adapter found ({backends}); install a Vulkan driver (Mesa's lavapipe runs anywhere: apt-get install mesa-vulkan-drivers libvulkan1) or choose a backend with WGPU_BACKEND"
+    )]
+    NoAdapter { backends: String },
+    #[error("rendering failed on {adapter}: {message}")]
+    Render { adapter: String, message: String },
+    #[error("{path}: {message}")]
+    NotAHierarchy { path: PathBuf, message: String },
+}
+
+impl Error {
+    /// A stable, machine-readable name of the kind of error (snake case of the variant), as
+    /// written in the status column of `shrinkwrap batch`'s summary.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Error::Io { .. } => "io",
+            Error::Write { .. } => "write",
+            Error::UnsupportedFormat { .. } => "unsupported_format",
+            Error::Parse { .. } => "parse",
+            Error::EmptyMesh { .. } => "empty_mesh",
+            Error::NonFiniteCoordinate { .. } => "non_finite_coordinate",
+            Error::IndexOutOfRange { .. } => "index_out_of_range",
+            Error::NotClosed { .. } => "not_closed",
+            Error::NonManifoldEdge { .. } => "non_manifold_edge",
+            Error::NonManifoldVertex { .. } => "non_manifold_vertex",
+            Error::MultipleComponents { .. } => "multiple_components",
+            Error::NotGenusZero { .. } => "not_genus_zero",
+            Error::NotOrientable => "not_orientable",
+            Error::DegenerateFaces { .. } => "degenerate_faces",
+            Error::Parameterization(_) => "parameterization",
+            Error::InvalidOption(_) => "invalid_option",
+            Error::Pipeline { .. } => "pipeline",
+            Error::NoAdapter { .. } => "no_adapter",
+            Error::Render { .. } => "render",
+            Error::NotAHierarchy { .. } => "not_a_hierarchy",
+        }
+    }
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -11,8 +11,11 @@
 //!   CPU references of the GPU kernels (Sect. 4, 7);
 //! - [`wrap`]: the multi-level shrink wrapping that drives them (Sect. 4, 7);
 //! - [`metrics`]: distances and shape statistics of the result.
+//!
+//! Tools around the pipeline: [`batch`] (whole datasets, one child process per mesh).
 
 pub mod base;
+pub mod batch;
 pub mod error;
 pub mod kernels;
 pub mod mesh;

@@ -1,4 +1,5 @@
-//! The `shrinkwrap` command line: `remesh` a mesh file, or run the built-in `demo`.
+//! The `shrinkwrap` command line: `remesh` a mesh file, run the built-in `demo`, or
+//! `batch`-convert a whole folder.
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
@@ -32,8 +33,36 @@ enum Command {
         /// Also write DIR/level_0.obj … DIR/level_M.obj and DIR/param.txt.
         #[arg(long, value_name = "DIR")]
         hierarchy: Option<PathBuf>,
+        /// On failure, write {"kind", "message"} to this JSON file (for drivers such as batch).
+        #[arg(long, value_name = "FILE.json")]
+        error_report: Option<PathBuf>,
         #[command(flatten)]
         common: Common,
+    },
+    /// Remesh every mesh file under IN_DIR (recursively) into OUT_DIR, one child process and
+    /// one output folder per mesh, with OUT_DIR/summary.csv; reruns skip finished meshes.
+    Batch {
+        in_dir: PathBuf,
+        out_dir: PathBuf,
+        /// Subdivision levels m of every mesh.
+        #[arg(short, long, default_value_t = 5)]
+        levels: u32,
+        /// Target face count of each base mesh (default: grown per mesh).
+        #[arg(long, value_name = "N")]
+        base_faces: Option<usize>,
+        /// Meshes converted at once [default: number of CPU cores].
+        #[arg(short, long, value_name = "N")]
+        jobs: Option<usize>,
+        /// Only the files whose path hashes to K of N (K counts from 0); the summary is then
+        /// summary-K-of-N.csv.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
+        /// Kill a mesh's conversion after this many seconds (status `timeout`).
+        #[arg(long, value_name = "SECS")]
+        timeout_per_mesh: Option<f64>,
+        /// No progress bar and no closing line.
+        #[arg(short, long)]
+        quiet: bool,
     },
     /// Build a non-star-shaped test shape in code, remesh it, and write everything to DIR.
     Demo {
@@ -64,17 +93,21 @@ struct Common {
 fn main() {
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
-        // Our errors already name their cause; print a cause only where it adds something.
-        let mut msg = e.to_string();
-        for cause in e.chain().skip(1) {
-            let c = cause.to_string();
-            if !msg.contains(&c) {
-                msg = format!("{msg}: {c}");
-            }
-        }
-        eprintln!("error: {msg}");
+        eprintln!("error: {}", error_message(&e));
         std::process::exit(1);
     }
+}
+
+/// Our errors already name their cause; add a cause only where it adds something.
+fn error_message(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg = format!("{msg}: {c}");
+        }
+    }
+    msg
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -83,23 +116,60 @@ fn run(cli: Cli) -> Result<()> {
             input,
             output,
             hierarchy,
+            error_report,
             common,
         } => {
-            check_output_ext(&output)?;
-            refuse_overwrite(&input, &output)?;
-            let loaded = io::read_mesh(&input)?;
-            let notes = loaded.notes;
-            let result = run_remesh(loaded.mesh, &common, notes)?;
-            write_outputs(
-                &result,
-                &output,
-                hierarchy.as_deref(),
-                common.report.as_deref(),
-                &input,
-            )?;
-            if !common.quiet {
-                print_summary(&result, &output);
+            let outcome = (|| -> Result<()> {
+                check_output_ext(&output)?;
+                refuse_overwrite(&input, &output)?;
+                let loaded = io::read_mesh(&input)?;
+                let notes = loaded.notes;
+                let result = run_remesh(loaded.mesh, &common, notes)?;
+                write_outputs(
+                    &result,
+                    &output,
+                    hierarchy.as_deref(),
+                    common.report.as_deref(),
+                    &input,
+                )?;
+                if !common.quiet {
+                    print_summary(&result, &output);
+                }
+                Ok(())
+            })();
+            if let (Err(e), Some(path)) = (&outcome, &error_report) {
+                write_error_report(path, e)?;
             }
+            outcome?;
+        }
+        Command::Batch {
+            in_dir,
+            out_dir,
+            levels,
+            base_faces,
+            jobs,
+            shard,
+            timeout_per_mesh,
+            quiet,
+        } => {
+            let mut opts = shrinkwrap::batch::BatchOptions {
+                levels,
+                base_faces,
+                ..Default::default()
+            };
+            if let Some(j) = jobs {
+                opts.jobs = j;
+            }
+            if let Some(s) = shard {
+                opts.shard = shrinkwrap::batch::parse_shard(&s)?;
+            }
+            if let Some(t) = timeout_per_mesh {
+                if !(t > 0.0 && t.is_finite()) {
+                    bail!("--timeout-per-mesh {t}: give a positive number of seconds");
+                }
+                opts.timeout = Some(std::time::Duration::from_secs_f64(t));
+            }
+            return run_batch(&in_dir, &out_dir, &opts, quiet);
         }
         Command::Demo { out, common } => {
             std::fs::create_dir_all(&out)
@@ -128,6 +198,69 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
+    }
+    Ok(())
+}
+
+/// `{"kind", "message"}` of a failed remesh, for drivers: the library error's stable kind, or
+/// `invalid_argument` for a problem with the command line itself.
+fn write_error_report(path: &Path, e: &anyhow::Error) -> Result<()> {
+    let kind = e
+        .downcast_ref::<shrinkwrap::Error>()
+        .map_or("invalid_argument", shrinkwrap::Error::kind);
+    let json = serde_json::json!({ "kind": kind, "message": error_message(e) });
+    io::write_atomically(path, |w: &mut dyn Write| {
+        serde_json::to_writer_pretty(&mut *w, &json).map_err(std::io::Error::other)?;
+        writeln!(w)
+    })?;
+    Ok(())
+}
+
+fn run_batch(
+    in_dir: &Path,
+    out_dir: &Path,
+    opts: &shrinkwrap::batch::BatchOptions,
+    quiet: bool,
+) -> Result<()> {
+    let exe = std::env::current_exe().context("cannot find this program's own executable")?;
+    let bar = if !quiet && std::io::stderr().is_terminal() {
+        let b = ProgressBar::new(0);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{bar:30}] {pos}/{len} meshes, {elapsed} elapsed, ETA {eta}  {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b.enable_steady_tick(std::time::Duration::from_millis(200));
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let progress = |row: &shrinkwrap::batch::Row, done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+        bar.set_message(format!("{}: {}", row.path, row.status));
+    };
+    let summary = shrinkwrap::batch::run(&exe, in_dir, out_dir, opts, &progress)?;
+    bar.finish_and_clear();
+    let failed: Vec<_> = summary.rows.iter().filter(|r| !r.succeeded()).collect();
+    if !quiet {
+        let count = |s: &str| summary.rows.iter().filter(|r| r.status == s).count();
+        eprintln!(
+            "{} meshes: {} ok, {} skipped (done earlier), {} failed; summary in {}",
+            summary.rows.len(),
+            count("ok"),
+            count("skipped"),
+            failed.len(),
+            summary.csv.display()
+        );
+        for r in &failed {
+            eprintln!("  {} {}: {}", r.status, r.path, r.message);
+        }
+    }
+    if !failed.is_empty() {
+        // The failures are in the summary; exit non-zero without a second message.
+        std::process::exit(1);
     }
     Ok(())
 }
