@@ -12,7 +12,8 @@
 //! - [`wrap`]: the multi-level shrink wrapping that drives them (Sect. 4, 7);
 //! - [`metrics`]: distances and shape statistics of the result.
 //!
-//! Tools around the pipeline: [`batch`] (whole datasets, one child process per mesh).
+//! Tools around the pipeline: [`render`] (offscreen pictures through wgpu) and [`batch`]
+//! (whole datasets, one child process per mesh).
 
 pub mod base;
 pub mod batch;
@@ -23,6 +24,7 @@ pub mod remesh;
 pub mod shapes;
 
 pub mod metrics;
+pub mod render;
 pub mod sphere;
 pub mod subdivide;
 pub mod wrap;

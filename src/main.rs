@@ -1,5 +1,5 @@
-//! The `shrinkwrap` command line: `remesh` a mesh file, run the built-in `demo`, or
-//! `batch`-convert a whole folder.
+//! The `shrinkwrap` command line: `remesh` a mesh file, run the built-in `demo`, `render` a
+//! picture, or `batch`-convert a whole folder.
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
@@ -61,6 +61,41 @@ enum Command {
         #[arg(long, value_name = "SECS")]
         timeout_per_mesh: Option<f64>,
         /// No progress bar and no closing line.
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Draw a mesh file, or a hierarchy folder coloured by base patch, into a PNG (offscreen,
+    /// through wgpu; any Vulkan driver, Mesa's lavapipe included).
+    Render {
+        /// A mesh file, or a folder with level_0.obj … (a `remesh --hierarchy` folder, or a
+        /// `demo` or `batch` output folder).
+        input: PathBuf,
+        /// The PNG to write.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Width and height of the picture (of each panel with --sheet), in pixels.
+        #[arg(long, default_value_t = 1024)]
+        size: u32,
+        /// Viewing direction: degrees around the up (y) axis, degrees above the horizon.
+        #[arg(
+            long,
+            value_name = "AZIMUTH,ELEVATION",
+            default_value = "30,20",
+            allow_hyphen_values = true
+        )]
+        view: String,
+        /// Input mesh, base mesh, a middle level and the finest level side by side, with
+        /// captions (INPUT must be a hierarchy folder).
+        #[arg(long)]
+        sheet: bool,
+        /// The input mesh for --sheet (default: input.obj beside the levels, or the input
+        /// named by report.json).
+        #[arg(long, value_name = "MESH")]
+        input_mesh: Option<PathBuf>,
+        /// No wireframe.
+        #[arg(long)]
+        no_wire: bool,
+        /// Print nothing but errors.
         #[arg(short, long)]
         quiet: bool,
     },
@@ -171,6 +206,27 @@ fn run(cli: Cli) -> Result<()> {
             }
             return run_batch(&in_dir, &out_dir, &opts, quiet);
         }
+        Command::Render {
+            input,
+            output,
+            size,
+            view,
+            sheet,
+            input_mesh,
+            no_wire,
+            quiet,
+        } => {
+            run_render(RenderArgs {
+                input,
+                output,
+                size,
+                view,
+                sheet,
+                input_mesh,
+                no_wire,
+                quiet,
+            })?;
+        }
         Command::Demo { out, common } => {
             std::fs::create_dir_all(&out)
                 .with_context(|| format!("cannot create {}", out.display()))?;
@@ -261,6 +317,116 @@ fn run_batch(
     if !failed.is_empty() {
         // The failures are in the summary; exit non-zero without a second message.
         std::process::exit(1);
+    }
+    Ok(())
+}
+
+struct RenderArgs {
+    input: PathBuf,
+    output: PathBuf,
+    size: u32,
+    view: String,
+    sheet: bool,
+    input_mesh: Option<PathBuf>,
+    no_wire: bool,
+    quiet: bool,
+}
+
+fn run_render(a: RenderArgs) -> Result<()> {
+    use shrinkwrap::render::{self, Camera, RenderOptions};
+    if !a
+        .output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        bail!("output {} must end in .png", a.output.display());
+    }
+    let (az, el) = a
+        .view
+        .split_once(',')
+        .and_then(|(x, y)| Some((x.trim().parse::<f32>().ok()?, y.trim().parse::<f32>().ok()?)))
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .with_context(|| {
+            format!(
+                "--view {}: give AZIMUTH,ELEVATION in degrees, e.g. 30,20",
+                a.view
+            )
+        })?;
+    let opts = RenderOptions {
+        size: a.size,
+        azimuth_deg: az,
+        elevation_deg: el,
+        wireframe: !a.no_wire,
+        ..Default::default()
+    };
+    // Read everything before starting the GPU, so that bad input fails fast.
+    enum Job {
+        Mesh(TriMesh),
+        Level(render::HierarchyFiles),
+        Sheet(render::HierarchyFiles, Option<TriMesh>),
+    }
+    let job = if a.input.is_dir() {
+        let files = render::HierarchyFiles::find(&a.input)?;
+        if a.sheet {
+            let input_path = a.input_mesh.clone().or_else(|| files.input.clone());
+            let input = match &input_path {
+                Some(p) => Some(io::read_mesh(p)?.mesh),
+                None => {
+                    if !a.quiet {
+                        eprintln!(
+                            "note: no input mesh found beside {} (give --input-mesh); the sheet shows the levels only",
+                            files.dir.display()
+                        );
+                    }
+                    None
+                }
+            };
+            Job::Sheet(files, input)
+        } else {
+            Job::Level(files)
+        }
+    } else {
+        if a.sheet {
+            bail!(
+                "--sheet needs a hierarchy folder (written by `remesh --hierarchy DIR`), not the mesh file {}",
+                a.input.display()
+            );
+        }
+        Job::Mesh(io::read_mesh(&a.input)?.mesh)
+    };
+    let renderer = render::Renderer::new()?;
+    let image = match job {
+        Job::Mesh(mesh) => render::draw_plain(&renderer, &mesh, &Camera::fit(&mesh, &opts), &opts)?,
+        Job::Level(files) => {
+            let base = io::read_mesh(&files.levels[0])?.mesh;
+            let m = files.finest();
+            let level = files.read_level(m, base.faces.len())?;
+            let patch = render::patch_colors(&base);
+            render::draw_level(
+                &renderer,
+                &level,
+                m,
+                &patch,
+                &Camera::fit(&level, &opts),
+                &opts,
+            )?
+        }
+        Job::Sheet(files, input) => render::sheet(&render::sheet_panels(
+            &renderer,
+            &files,
+            input.as_ref(),
+            &opts,
+        )?),
+    };
+    render::write_png(&a.output, &image)?;
+    if !a.quiet {
+        eprintln!(
+            "wrote {} ({}x{}) on {}",
+            a.output.display(),
+            image.width,
+            image.height,
+            renderer.adapter
+        );
     }
     Ok(())
 }
