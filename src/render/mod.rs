@@ -252,7 +252,8 @@ pub fn draw_level(
 
 /// The panels of a sheet: the input mesh (when given), the base mesh S0, a middle level and
 /// the finest level S_M, all seen through one camera (fitted on the input, else on S_M),
-/// coloured by patch, each `opts.size` pixels square, with captions naming the face counts.
+/// coloured by patch, each `opts.size` pixels square, with two-line captions (the name, then
+/// the face count).
 pub fn sheet_panels(
     r: &Renderer,
     files: &HierarchyFiles,
@@ -268,7 +269,7 @@ pub fn sheet_panels(
     if let Some(input) = input {
         panels.push(Panel {
             image: draw_plain(r, input, &camera, opts)?,
-            caption: format!("input: {} faces", input.faces.len()),
+            caption: format!("input\n{} faces", input.faces.len()),
         });
     }
     let mid = m.div_ceil(2);
@@ -292,7 +293,7 @@ pub fn sheet_panels(
         };
         panels.push(Panel {
             image: draw_level(r, &level, k, &patch, &camera, opts)?,
-            caption: format!("{name}: {} faces", level.faces.len()),
+            caption: format!("{name}\n{} faces", level.faces.len()),
         });
     }
     Ok(panels)

@@ -17,32 +17,44 @@ pub struct Panel {
 const TEXT: [u8; 3] = [40, 40, 48];
 
 /// The pixel scale of the font for captions under panels `width` pixels wide: as large as the
-/// longest caption allows, at most 3 (24-pixel letters).
+/// longest caption line allows with a character's gap on either side, at most 3 (24-pixel
+/// letters).
 fn font_scale(width: u32, longest: usize) -> u32 {
-    let fit = width.saturating_sub(8) / (8 * longest.max(1) as u32);
+    let fit = width / (8 * (longest as u32 + 2));
     fit.clamp(1, 3)
 }
 
-/// Put `panels` (all of one height) side by side, each with its caption centred below.
+/// Put `panels` (all of one height) side by side, each with its caption (one or more lines)
+/// centred below.
 pub fn sheet(panels: &[Panel]) -> Image {
     let height = panels.iter().map(|p| p.image.height).max().unwrap_or(0);
     let width: u32 = panels.iter().map(|p| p.image.width).sum();
     let longest = panels
         .iter()
-        .map(|p| p.caption.chars().count())
+        .flat_map(|p| p.caption.lines())
+        .map(|l| l.chars().count())
         .max()
         .unwrap_or(1);
+    let lines = panels
+        .iter()
+        .map(|p| p.caption.lines().count())
+        .max()
+        .unwrap_or(1) as u32;
     let narrowest = panels.iter().map(|p| p.image.width).min().unwrap_or(0);
     let scale = font_scale(narrowest, longest);
     let pad = 4 * scale;
-    let strip = 8 * scale + 2 * pad;
+    let line_height = 10 * scale;
+    let strip = line_height * lines + 2 * pad;
     let mut out = Image::filled(width, height + strip, BACKGROUND);
     let mut x0 = 0;
     for p in panels {
         blit(&mut out, &p.image, x0, 0);
-        let text_w = 8 * scale * p.caption.chars().count() as u32;
-        let tx = x0 + p.image.width.saturating_sub(text_w) / 2;
-        draw_text(&mut out, &p.caption, tx, height + pad, scale, TEXT);
+        for (i, line) in p.caption.lines().enumerate() {
+            let text_w = 8 * scale * line.chars().count() as u32;
+            let tx = x0 + p.image.width.saturating_sub(text_w) / 2;
+            let ty = height + pad + i as u32 * line_height;
+            draw_text(&mut out, line, tx, ty, scale, TEXT);
+        }
         x0 += p.image.width;
     }
     out
