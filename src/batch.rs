@@ -210,14 +210,15 @@ pub fn summary_name((k, n): (u64, u64)) -> String {
 }
 
 /// Convert every selected mesh under `in_dir` into `out_dir` by running `exe remesh …` per
-/// mesh; `progress(row, done, total)` is called as each mesh finishes. Writes the summary CSV
+/// mesh; `progress(None, 0, total)` is called once the files are listed, then
+/// `progress(Some(row), done, total)` as each mesh finishes. Writes the summary CSV
 /// (atomically) and returns its rows; the per-mesh failures are rows, not errors.
 pub fn run(
     exe: &Path,
     in_dir: &Path,
     out_dir: &Path,
     opts: &BatchOptions,
-    progress: &(dyn Fn(&Row, usize, usize) + Sync),
+    progress: &(dyn Fn(Option<&Row>, usize, usize) + Sync),
 ) -> Result<BatchSummary> {
     if opts.levels > 10 {
         return Err(Error::InvalidOption(format!(
@@ -258,6 +259,7 @@ pub fn run(
         .filter(|rel| in_shard(rel, opts.shard))
         .collect();
 
+    progress(None, 0, files.len());
     // Each child gets an equal share of the cores for its own threads.
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = (cores / opts.jobs).max(1);
@@ -280,7 +282,7 @@ pub fn run(
                     };
                     let row = job.run();
                     let d = done.fetch_add(1, Ordering::Relaxed) + 1;
-                    progress(&row, d, files.len());
+                    progress(Some(&row), d, files.len());
                     rows.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(row);
                 }
             });

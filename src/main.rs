@@ -283,7 +283,7 @@ fn run_batch(
         let b = ProgressBar::new(0);
         b.set_style(
             ProgressStyle::with_template(
-                "{spinner} [{bar:30}] {pos}/{len} meshes, {elapsed} elapsed, ETA {eta}  {msg}",
+                "{spinner} [{bar:30}] {pos}/{len} meshes, {elapsed} elapsed, ETA {eta}  {wide_msg}",
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
@@ -292,10 +292,12 @@ fn run_batch(
     } else {
         ProgressBar::hidden()
     };
-    let progress = |row: &shrinkwrap::batch::Row, done: usize, total: usize| {
+    let progress = |row: Option<&shrinkwrap::batch::Row>, done: usize, total: usize| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
-        bar.set_message(format!("{}: {}", row.path, row.status));
+        if let Some(row) = row {
+            bar.set_message(format!("{}: {}", row.path, row.status));
+        }
     };
     let summary = shrinkwrap::batch::run(&exe, in_dir, out_dir, opts, &progress)?;
     bar.finish_and_clear();

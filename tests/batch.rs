@@ -221,6 +221,16 @@ fn a_killed_run_leaves_no_folder_that_looks_done() {
     let row = &rows_by_path(&tmp.path().join("out2/summary.csv"))["a.obj"];
     assert_eq!(row.status, "output_exists");
     assert!(foreign.is_dir());
+
+    // An output folder inside the input folder is not read as input, now or on a rerun.
+    let inner = input.join("results");
+    for status in ["ok", "skipped"] {
+        let o = run_batch(&input, &inner, &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rows = rows_by_path(&inner.join("summary.csv"));
+        assert_eq!(rows.keys().collect::<Vec<_>>(), ["a.obj"]);
+        assert_eq!(rows["a.obj"].status, status);
+    }
 }
 
 #[test]
