@@ -11,7 +11,8 @@
 //! writes into a hidden sibling `.<name>.partial-<pid>`; the batch adds `batch.json` (the row of
 //! the summary) and renames the folder into place only when the child succeeded. So a folder
 //! named like a mesh is always a finished one, a kill at any moment leaves at most a partial
-//! folder (removed by the next run), and a rerun skips every mesh whose folder exists.
+//! folder (removed by the next run), and a rerun skips every mesh whose folder exists (and
+//! reports `output_exists` for one converted with other options, leaving it alone).
 //!
 //! `--shard K/N` keeps the files whose relative path (with `/` separators, UTF-8) hashes to
 //! `fnv1a64(path) % N == K` (K counts from 0): a stable 1/N of the dataset that does not depend
@@ -334,8 +335,16 @@ struct Job<'a> {
     threads: usize,
 }
 
-/// The name of the marker (and row) file that a finished output folder holds.
+/// The name of the marker file that a finished output folder holds.
 const MARKER: &str = "batch.json";
+
+/// The contents of [`MARKER`]: the summary row and the options the mesh was converted with.
+#[derive(Serialize, Deserialize)]
+struct Marker {
+    levels: u32,
+    base_faces: Option<usize>,
+    row: Row,
+}
 
 impl Job<'_> {
     fn run(&self) -> Row {
@@ -345,15 +354,27 @@ impl Job<'_> {
         };
         let target = self.out_dir.join(self.rel);
         if target.exists() {
-            return match std::fs::read(target.join(MARKER))
+            let marker = std::fs::read(target.join(MARKER))
                 .ok()
-                .and_then(|b| serde_json::from_slice::<Row>(&b).ok())
-            {
-                Some(row) => Row {
-                    status: "skipped".into(),
-                    message: "done in an earlier run".into(),
-                    ..row
-                },
+                .and_then(|b| serde_json::from_slice::<Marker>(&b).ok());
+            return match marker {
+                Some(m) if (m.levels, m.base_faces) == (self.opts.levels, self.opts.base_faces) => {
+                    Row {
+                        status: "skipped".into(),
+                        message: "done in an earlier run".into(),
+                        ..m.row
+                    }
+                }
+                Some(m) => fail(
+                    "output_exists",
+                    format!(
+                        "{} was converted with --levels {}{}; remove it (or choose another OUT_DIR) to convert it with these options",
+                        target.display(),
+                        m.levels,
+                        m.base_faces
+                            .map_or(String::new(), |b| format!(" --base-faces {b}"))
+                    ),
+                ),
                 None => fail(
                     "output_exists",
                     format!(
@@ -384,8 +405,14 @@ impl Job<'_> {
             if std::fs::metadata(&log).is_ok_and(|m| m.len() == 0) {
                 let _ = std::fs::remove_file(&log);
             }
-            let marker = serde_json::to_vec_pretty(&row).expect("a row serializes");
-            write_atomically(&partial.join(MARKER), |w| w.write_all(&marker))
+            let marker = Marker {
+                levels: self.opts.levels,
+                base_faces: self.opts.base_faces,
+                row,
+            };
+            let bytes = serde_json::to_vec_pretty(&marker).expect("a marker serializes");
+            let row = marker.row;
+            write_atomically(&partial.join(MARKER), |w| w.write_all(&bytes))
                 .and_then(|()| {
                     std::fs::rename(&partial, &target).map_err(|source| Error::Write {
                         path: target.clone(),

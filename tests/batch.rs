@@ -69,12 +69,14 @@ fn rows_by_path(csv: &Path) -> BTreeMap<String, Row> {
         .collect()
 }
 
+/// `batch IN OUT --jobs 2 --quiet` with `--levels 2` unless `extra` names the levels.
 fn run_batch(input: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
-    shrinkwrap()
-        .arg("batch")
-        .arg(input)
-        .arg(out)
-        .args(["--levels", "2", "--jobs", "2", "--quiet"])
+    let mut cmd = shrinkwrap();
+    cmd.arg("batch").arg(input).arg(out);
+    if !extra.contains(&"--levels") {
+        cmd.args(["--levels", "2"]);
+    }
+    cmd.args(["--jobs", "2", "--quiet"])
         .args(extra)
         .output()
         .unwrap()
@@ -184,6 +186,15 @@ fn batch_gives_each_file_its_status_and_a_rerun_skips_the_finished_ones() {
             assert_eq!(r.status, row.status, "{path}: a failure is tried again");
         }
     }
+    assert_eq!(before, mtime(&out.join("ellipsoid.obj/remeshed.obj")));
+
+    // A rerun with other options converts nothing over an earlier result.
+    let other = run_batch(&input, &out, &["--levels", "1"]);
+    assert_eq!(other.status.code(), Some(1));
+    let rows1 = rows_by_path(&out.join("summary.csv"));
+    let r = &rows1["ellipsoid.obj"];
+    assert_eq!(r.status, "output_exists");
+    assert!(r.message.contains("--levels 2"), "{}", r.message);
     assert_eq!(before, mtime(&out.join("ellipsoid.obj/remeshed.obj")));
 
     // Once the failures are gone, every mesh has succeeded and the exit status is 0.
