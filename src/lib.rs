@@ -11,8 +11,12 @@
 //!   CPU references of the GPU kernels (Sect. 4, 7);
 //! - [`wrap`]: the multi-level shrink wrapping that drives them (Sect. 4, 7);
 //! - [`metrics`]: distances and shape statistics of the result.
+//!
+//! Tools around the pipeline: [`render`] (offscreen pictures through wgpu) and [`batch`]
+//! (whole datasets, one child process per mesh).
 
 pub mod base;
+pub mod batch;
 pub mod error;
 pub mod kernels;
 pub mod mesh;
@@ -20,6 +24,7 @@ pub mod remesh;
 pub mod shapes;
 
 pub mod metrics;
+pub mod render;
 pub mod sphere;
 pub mod subdivide;
 pub mod wrap;
