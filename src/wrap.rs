@@ -85,13 +85,19 @@ pub struct WrapOptions {
     pub repair_tether: f32,
     /// Fraction of consistent edge projections needed to move to the surface. Default 0.95.
     pub switch_fraction: f64,
+    /// Keep the vertices of S0 where the base stage put them (its equal-area layout), on
+    /// every level. Lowers the patch-area spread (level 5: knight 0.45 → 0.29, hammer 0.51 →
+    /// 0.39, scorpion 0.63 → 0.41) but costs angles where the base layout is poor (hammer:
+    /// faces under 5° 43 → 1621). Default false.
+    pub pin_base: bool,
     /// Coverage bound of the surface relaxation and the repair, relative to M's diagonal
     /// (our addition). Every vertex of M belongs to the face of S whose sphere pre-image holds
     /// its own pre-image; a move of a vertex of S is taken only if the sum, over the vertices
     /// of M its faces own, of the squared excess of their distance to their face over this
     /// bound does not grow. Tangential relaxation otherwise slides S off thin protrusions
-    /// (level 5: armadillo Hausdorff 4.2% → 1.8%, horse 8.4% → 1.2% with the bound at 0.005).
-    /// 0 = unchecked. Default 0.005.
+    /// (level 5: armadillo Hausdorff 4.2% → 1.8%, horse 8.4% → 1.2% with the bound at 0.005;
+    /// 0.003 lowers RMS further, armadillo 0.100% → 0.093%, horse 0.081% → 0.070%, at about the
+    /// same angles and time). 0 = unchecked. Default 0.003.
     pub fidelity: f32,
 }
 
@@ -108,7 +114,8 @@ impl Default for WrapOptions {
             repair_angle: 20.0,
             repair_tether: 0.0,
             switch_fraction: 0.95,
-            fidelity: 0.005,
+            pin_base: false,
+            fidelity: 0.003,
         }
     }
 }
@@ -284,6 +291,8 @@ struct Level {
     classes: Vec<Vec<u32>>,
     /// For each ring slot, the face whose opposite edge `fan` holds.
     fan_face: Vec<u32>,
+    /// Vertices `0..pinned` (those of S0) do not move.
+    pinned: usize,
 }
 
 impl Level {
@@ -303,6 +312,7 @@ impl Level {
             }
         }
         Self {
+            pinned: 0,
             fan_face,
             faces,
             topo,
@@ -367,6 +377,7 @@ fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
                 "repair_angle" => o.repair_angle = x as f32,
                 "switch" => o.switch_fraction = x,
                 "fidelity" => o.fidelity = x as f32,
+                "pin" => o.pin_base = x > 0.0,
                 _ => {}
             }
         }
@@ -405,8 +416,9 @@ pub fn wrap(
         opts.sphere_shape_sweeps,
         None,
         None,
-        None,
+        (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
     );
+    let base_vertices = level.points.len();
     let mut param = BaseParam::base(level.points.len(), &level.faces);
     let mut domain = Domain::Sphere;
     let mut levels = vec![level.mesh()];
@@ -443,6 +455,9 @@ pub fn wrap(
         }
         points.extend(chosen);
         level = Level::new(split.faces, points, pre);
+        if opts.pin_base {
+            level.pinned = base_vertices;
+        }
         let relax_fallbacks = match domain {
             Domain::Sphere => {
                 let r = relax_sphere(kernels, surfaces, &mut level, opts.sphere_steps);
@@ -453,7 +468,7 @@ pub fn wrap(
                     opts.sphere_shape_sweeps,
                     None,
                     None,
-                    None,
+                    (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
                 );
                 r
             }
@@ -646,7 +661,7 @@ fn relax_sphere(
             &mut density,
         );
         let (moved, evaluated) = sphere_step(kernels, surfaces, level, &positions, &density, alpha);
-        for v in 0..level.points.len() {
+        for v in level.pinned..level.points.len() {
             if evaluated[v].hit == 0 {
                 rejected += 1;
             } else {
@@ -1092,6 +1107,9 @@ fn optimize_sphere(
     let mut err = owner_errors(surfaces, level, &owner);
     let n = level.points.len();
     let mut classes = level.classes.clone();
+    for c in classes.iter_mut() {
+        c.retain(|&v| v as usize >= level.pinned);
+    }
     if let Some(mask) = only {
         for c in classes.iter_mut() {
             c.retain(|&v| mask[v as usize]);
