@@ -88,6 +88,10 @@ pub enum Error {
         stage: &'static str,
         message: String,
     },
+
+    // ---- progressive transmission ----------------------------------------------------------
+    #[error(transparent)]
+    Stream(#[from] crate::progressive::StreamError),
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;

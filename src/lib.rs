@@ -10,7 +10,8 @@
 //! - [`kernels`]: the heavy loops (umbrella relaxation, sphere evaluation, ray projection) as
 //!   CPU references of the GPU kernels (Sect. 4, 7);
 //! - [`wrap`]: the multi-level shrink wrapping that drives them (Sect. 4, 7);
-//! - [`metrics`]: distances and shape statistics of the result.
+//! - [`metrics`]: distances and shape statistics of the result;
+//! - [`progressive`]: progressive, loss-tolerant transmission of the result (Sect. 8.1).
 
 pub mod base;
 pub mod error;
@@ -20,6 +21,7 @@ pub mod remesh;
 pub mod shapes;
 
 pub mod metrics;
+pub mod progressive;
 pub mod sphere;
 pub mod subdivide;
 pub mod wrap;

@@ -1,10 +1,12 @@
-//! The `shrinkwrap` command line: `remesh` a mesh file, or run the built-in `demo`.
+//! The `shrinkwrap` command line: `remesh` a mesh file, run the built-in `demo`, or `encode`
+//! and `decode` a progressive stream of a hierarchy.
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use shrinkwrap::kernels::CpuKernels;
 use shrinkwrap::mesh::io;
+use shrinkwrap::progressive;
 use shrinkwrap::{Options, Remeshed, TriMesh};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -42,6 +44,53 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Encode a hierarchy (from `remesh --hierarchy DIR`) as a progressive, loss-tolerant stream.
+    Encode {
+        hierarchy: PathBuf,
+        /// Output stream (format in docs/STREAM.md).
+        #[arg(short, long, value_name = "FILE.swp")]
+        output: PathBuf,
+        #[arg(long, value_enum, default_value_t = PredictorArg::Butterfly)]
+        predictor: PredictorArg,
+        /// Quantization: step = largest bounding-box side / 2^bits.
+        #[arg(long, default_value_t = 12)]
+        bits: u32,
+        /// Size of every packet in bytes (64 to 65535).
+        #[arg(long, default_value_t = 256)]
+        packet_bytes: usize,
+        #[arg(short, long)]
+        quiet: bool,
+    },
+    /// Decode a stream from whatever packets are present, in any order.
+    Decode {
+        input: PathBuf,
+        /// Output mesh (.obj or .ply).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Use only the first F of the packets (the most important coefficients), 0 to 1.
+        #[arg(long, value_name = "F", default_value_t = 1.0)]
+        fraction: f64,
+        /// Simulate loss: drop each packet with probability P (with --seed).
+        #[arg(long, value_name = "P")]
+        drop: Option<f64>,
+        /// Simulate reordering: shuffle the packets (with --seed).
+        #[arg(long)]
+        shuffle: bool,
+        /// Seed of --drop and --shuffle.
+        #[arg(long, value_name = "S", default_value_t = 0)]
+        seed: u64,
+        /// Reconstruct level K instead of the finest.
+        #[arg(long, value_name = "K")]
+        level: Option<u32>,
+        #[arg(short, long)]
+        quiet: bool,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PredictorArg {
+    Loop,
+    Butterfly,
 }
 
 #[derive(Args)]
@@ -128,8 +177,136 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
+        Command::Encode {
+            hierarchy,
+            output,
+            predictor,
+            bits,
+            packet_bytes,
+            quiet,
+        } => {
+            let h = progressive::Hierarchy::read(&hierarchy)?;
+            let opts = progressive::EncodeOptions {
+                predictor: match predictor {
+                    PredictorArg::Loop => progressive::Predictor::Loop,
+                    PredictorArg::Butterfly => progressive::Predictor::Butterfly,
+                },
+                bits,
+                packet_bytes,
+            };
+            let enc = progressive::encode(&h, &opts)?;
+            io::write_atomically(&output, |w: &mut dyn Write| w.write_all(&enc.bytes))?;
+            if !quiet {
+                eprintln!(
+                    "{}: level {} ({} vertices), {} predictor, {} bits (step {:.3e}): header {} B, {} coefficients of {} slots in {} packets of {} B, {} B in all",
+                    output.display(),
+                    h.depth(),
+                    h.finest.positions.len(),
+                    opts.predictor.name(),
+                    bits,
+                    enc.step,
+                    enc.header_bytes,
+                    enc.coefficients,
+                    enc.slots,
+                    enc.packets,
+                    packet_bytes,
+                    enc.bytes.len()
+                );
+            }
+        }
+        Command::Decode {
+            input,
+            output,
+            fraction,
+            drop,
+            shuffle,
+            seed,
+            level,
+            quiet,
+        } => {
+            check_output_ext(&output)?;
+            refuse_overwrite(&input, &output)?;
+            let bytes = std::fs::read(&input)
+                .with_context(|| format!("cannot read {}", input.display()))?;
+            let stream = progressive::Stream::parse(&bytes)
+                .with_context(|| format!("{}", input.display()))?;
+            let mut packets = stream.packets.clone();
+            let mut rng = seed ^ 0x5DEE_CE66_D1CE_5EED;
+            let dropped = match drop {
+                Some(p) if !(0.0..=1.0).contains(&p) => {
+                    bail!("--drop {p}: give a probability from 0 to 1")
+                }
+                Some(p) => {
+                    let before = packets.len();
+                    packets.retain(|_| unit(&mut rng) >= p);
+                    before - packets.len()
+                }
+                None => 0,
+            };
+            if shuffle {
+                for i in (1..packets.len()).rev() {
+                    let j = (splitmix(&mut rng) % (i as u64 + 1)) as usize;
+                    packets.swap(i, j);
+                }
+            }
+            let opts = progressive::DecodeOptions { level, fraction };
+            let (mesh, rep) = progressive::decode(
+                &stream.header,
+                stream.stream_id,
+                packets,
+                stream.trailing,
+                &opts,
+            )?;
+            io::write_mesh(&output, &mesh)?;
+            if rep.packets_corrupt + rep.packets_invalid > 0 || rep.truncated_bytes > 0 {
+                eprintln!(
+                    "warning: skipped {} corrupt packets ({} failed their checksum, {} impossible contents){}",
+                    rep.packets_corrupt + rep.packets_invalid,
+                    rep.packets_corrupt,
+                    rep.packets_invalid,
+                    if rep.truncated_bytes > 0 {
+                        format!(
+                            " and a truncated last packet ({} bytes)",
+                            rep.truncated_bytes
+                        )
+                    } else {
+                        String::new()
+                    }
+                );
+            }
+            if !quiet {
+                eprintln!(
+                    "{}: level {} ({} vertices, {} faces) from {} of {} packets ({} beyond --fraction, {} dropped by --drop, {} duplicates, {} missing in all); {} of {} coefficients applied",
+                    output.display(),
+                    rep.level,
+                    mesh.positions.len(),
+                    mesh.faces.len(),
+                    rep.packets_used,
+                    rep.packets_in_stream,
+                    rep.packets_beyond_fraction,
+                    dropped,
+                    rep.packets_duplicate,
+                    rep.packets_missing(),
+                    rep.coefficients_applied,
+                    rep.coefficients_in_stream
+                );
+            }
+        }
     }
     Ok(())
+}
+
+/// splitmix64 step: the seeded generator of --drop and --shuffle.
+fn splitmix(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+fn unit(state: &mut u64) -> f64 {
+    (splitmix(state) >> 11) as f64 / (1u64 << 53) as f64
 }
 
 fn check_output_ext(output: &Path) -> Result<()> {
