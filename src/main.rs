@@ -52,9 +52,12 @@ enum Command {
         output: PathBuf,
         #[arg(long, value_enum, default_value_t = PredictorArg::Butterfly)]
         predictor: PredictorArg,
-        /// Quantization: step = largest bounding-box side / 2^bits.
+        /// Quantization: step = largest bounding-box side / 2^bits (base, normal components).
         #[arg(long, default_value_t = 12)]
         bits: u32,
+        /// Quantization of the tangential components (default: bits - 3).
+        #[arg(long, value_name = "T")]
+        tangent_bits: Option<u32>,
         /// Size of every packet in bytes (64 to 65535).
         #[arg(long, default_value_t = 256)]
         packet_bytes: usize,
@@ -67,7 +70,7 @@ enum Command {
         /// Output mesh (.obj or .ply).
         #[arg(short, long)]
         output: PathBuf,
-        /// Use only the first F of the packets (the most important coefficients), 0 to 1.
+        /// Use only the most important F of the coefficients (whole packets), 0 to 1.
         #[arg(long, value_name = "F", default_value_t = 1.0)]
         fraction: f64,
         /// Simulate loss: drop each packet with probability P (with --seed).
@@ -182,6 +185,7 @@ fn run(cli: Cli) -> Result<()> {
             output,
             predictor,
             bits,
+            tangent_bits,
             packet_bytes,
             quiet,
         } => {
@@ -192,19 +196,20 @@ fn run(cli: Cli) -> Result<()> {
                     PredictorArg::Butterfly => progressive::Predictor::Butterfly,
                 },
                 bits,
+                tangent_bits,
                 packet_bytes,
             };
             let enc = progressive::encode(&h, &opts)?;
             io::write_atomically(&output, |w: &mut dyn Write| w.write_all(&enc.bytes))?;
             if !quiet {
                 eprintln!(
-                    "{}: level {} ({} vertices), {} predictor, {} bits (step {:.3e}): header {} B, {} coefficients of {} slots in {} packets of {} B, {} B in all",
+                    "{}: level {} ({} vertices), {} predictor, steps {:.3e} normal / {:.3e} tangential: header {} B, {} coefficients of {} slots in {} packets of {} B, {} B in all",
                     output.display(),
                     h.depth(),
                     h.finest.positions.len(),
                     opts.predictor.name(),
-                    bits,
-                    enc.step,
+                    enc.steps[2],
+                    enc.steps[0],
                     enc.header_bytes,
                     enc.coefficients,
                     enc.slots,

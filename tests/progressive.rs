@@ -113,6 +113,12 @@ fn enc(h: &Hierarchy, predictor: Predictor) -> Encoded {
     encode(h, &opts).expect("encode")
 }
 
+/// The quantization bound of the full stream: ½·√(2·q_t² + q²) per vertex.
+fn bound(e: &Encoded) -> f64 {
+    let [t, _, n] = e.steps;
+    0.5 * (2.0 * t * t + n * n).sqrt() * (1.0 + 1e-9)
+}
+
 fn obj_bytes(m: &TriMesh) -> Vec<u8> {
     let mut v = vec![];
     write_obj(&mut v, m).unwrap();
@@ -205,7 +211,7 @@ fn full_stream_reproduces_every_level_within_the_quantization_bound() {
         let m = h.depth();
         for predictor in PREDICTORS {
             let e = enc(&h, predictor);
-            let bound = 3f64.sqrt() / 2.0 * e.step * (1.0 + 1e-9);
+            let bound = bound(&e);
             for level in 0..=m {
                 let opts = DecodeOptions {
                     level: Some(level),
@@ -439,8 +445,8 @@ fn random_corruption_never_panics() {
         let mut invalid = 0;
         for _ in 0..2000 {
             let mut q: Vec<u8> = (0..p - 4).map(|_| splitmix(&mut rng) as u8).collect();
-            let seq = (splitmix(&mut rng) % s.header.packets as u64) as u32;
-            q[..4].copy_from_slice(&seq.to_le_bytes());
+            let rank = (splitmix(&mut rng) % s.header.coefficients as u64) as u32;
+            q[..4].copy_from_slice(&rank.to_le_bytes());
             q[4] = (splitmix(&mut rng) % 64) as u8;
             q[5] = 0;
             for k in &mut q[6..9] {
@@ -577,7 +583,7 @@ fn real_mesh_round_trip() {
     for predictor in PREDICTORS {
         let e = enc(&h, predictor);
         let (mesh, _) = decode_bytes(&e.bytes, &DecodeOptions::default()).unwrap();
-        let bound = 3f64.sqrt() / 2.0 * e.step * (1.0 + 1e-9);
+        let bound = bound(&e);
         for (p, q) in mesh.positions.iter().zip(&h.finest.positions) {
             assert!((*p - *q).length() <= bound);
         }

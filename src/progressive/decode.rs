@@ -4,8 +4,8 @@
 //!
 //! Packets may come in any order, twice, damaged, cut off or not at all. A packet whose checksum
 //! fails, or whose contents are impossible for the header, is skipped and counted; duplicates
-//! are resolved the same way whatever the order (the lowest sequence number wins for an id,
-//! and of two different packets with one sequence number the smaller contents win), so the
+//! are resolved the same way whatever the order (the lowest rank wins for an id, and of two
+//! different packets with one rank the smaller contents win), so the
 //! output depends only on the set of packets received. The header must be intact: it holds S0.
 
 use super::format::{Coefficient, Header, Packet, PacketFault, Stream, StreamError, slot_offsets};
@@ -20,8 +20,8 @@ use std::collections::BTreeMap;
 pub struct DecodeOptions {
     /// Level to reconstruct; `None` (the default) is the finest.
     pub level: Option<u32>,
-    /// Use only the packets whose sequence number is below ⌈fraction · packets⌉ (they hold the
-    /// most important coefficients). Default 1.
+    /// Use only the packets that start within the first ⌈fraction · N⌉ of the N coefficients in
+    /// importance order (whole packets, so a little more may be used). Default 1.
     pub fraction: f64,
 }
 
@@ -73,7 +73,7 @@ pub(crate) fn reconstruct_level(
     predictor: Predictor,
     level: &Level,
     coarse: &[DVec3],
-    step: f64,
+    steps: [f64; 3],
     slot_offset: u64,
     mut detail: impl FnMut(u64, usize, &Frame, DVec3) -> Option<[i32; 3]>,
 ) -> Vec<DVec3> {
@@ -84,7 +84,7 @@ pub(crate) fn reconstruct_level(
         let frame = slot_frame(level, coarse, v);
         let slot = slot_offset + (v - first) as u64;
         if let Some(c) = detail(slot, v, &frame, *pv) {
-            *pv = apply(*pv, &frame, c, step);
+            *pv = apply(*pv, &frame, c, steps);
         }
     }
     p
@@ -110,8 +110,12 @@ pub(crate) fn slot_frame(level: &Level, coarse: &[DVec3], v: usize) -> Frame {
 }
 
 #[inline]
-pub(crate) fn apply(p: DVec3, frame: &Frame, c: [i32; 3], step: f64) -> DVec3 {
-    p + frame.to_world([c[0] as f64 * step, c[1] as f64 * step, c[2] as f64 * step])
+pub(crate) fn apply(p: DVec3, frame: &Frame, c: [i32; 3], steps: [f64; 3]) -> DVec3 {
+    p + frame.to_world([
+        c[0] as f64 * steps[0],
+        c[1] as f64 * steps[1],
+        c[2] as f64 * steps[2],
+    ])
 }
 
 /// Decode a whole stream held in memory.
@@ -157,7 +161,7 @@ pub fn decode<'a>(
         truncated_bytes,
         ..Default::default()
     };
-    let cutoff = (opts.fraction * header.packets as f64 - 1e-9)
+    let cutoff = (opts.fraction * header.coefficients as f64 - 1e-9)
         .ceil()
         .max(0.0) as u64;
     let mut kept: BTreeMap<u32, Packet> = BTreeMap::new();
@@ -165,10 +169,10 @@ pub fn decode<'a>(
         match super::format::parse_packet(bytes, header, stream_id) {
             Err(PacketFault::Checksum) => report.packets_corrupt += 1,
             Err(PacketFault::Invalid) => report.packets_invalid += 1,
-            Ok(p) if (p.seq as u64) >= cutoff => report.packets_beyond_fraction += 1,
-            Ok(p) => match kept.get_mut(&p.seq) {
+            Ok(p) if (p.rank as u64) >= cutoff => report.packets_beyond_fraction += 1,
+            Ok(p) => match kept.get_mut(&p.rank) {
                 None => {
-                    kept.insert(p.seq, p);
+                    kept.insert(p.rank, p);
                 }
                 Some(old) => {
                     report.packets_duplicate += 1;
@@ -211,7 +215,7 @@ pub fn decode<'a>(
             header.predictor,
             &levels[l - 1],
             &r,
-            header.step,
+            header.steps(),
             offsets[l - 1],
             |slot, _, _, _| table[slot as usize],
         );
@@ -224,7 +228,7 @@ pub fn decode<'a>(
     Ok((TriMesh::new(r, faces), report))
 }
 
-/// Order of two different packets with the same sequence number (crafted streams only).
+/// Order of two different packets with the same rank (crafted streams only).
 fn key(p: &Packet) -> Vec<(u32, [i32; 3])> {
     p.coefficients
         .iter()

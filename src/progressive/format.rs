@@ -6,13 +6,13 @@
 //!
 //! ```text
 //! header   0  "SWPG"            4  version u16 (= 1)   6  predictor u8 (0 Loop, 1 Butterfly)
-//!          7  bits u8           8  header length H u32 12 levels m u8   13 0 u8
+//!          7  bits u8           8  header length H u32 12 levels m u8   13 tangent bits u8
 //!         14  packet size P u16 16 origin 3×f64       40 step q f64
 //!         48  V0 u32           52  F0 u32             56 coefficients sent u32
 //!         60  packets u32      64  base: V0×3 grid coordinates in bits+1 bits,
 //!                                   then F0×3 vertex indices in ⌈log2 V0⌉ bits, zero-padded
 //!        H−4  CRC-32 of bytes 0 … H−5 (its value is the stream id)
-//! packet   0  sequence number u32 (0 = most important)   4  count n u16
+//! packet   0  rank r u32 of its first coefficient (0 = most important)   4  count n u16
 //!          6  Exp-Golomb orders k_id, k_t, k_n (u8 each)
 //!          9  first coefficient id in id_bits bits, n−1 id gaps − 1 as EG(k_id), then per
 //!             coefficient zigzag(c_t1), zigzag(c_t2) as EG(k_t) and zigzag(c_n) as EG(k_n)
@@ -28,7 +28,7 @@ pub const MAGIC: [u8; 4] = *b"SWPG";
 pub const VERSION: u16 = 1;
 /// Bytes of the fixed part of the header.
 pub const FIXED_HEADER: usize = 64;
-/// Bytes of a packet's own header (sequence, count, three orders) and of its checksum.
+/// Bytes of a packet's own header (rank, count, three orders) and of its checksum.
 pub const PACKET_HEAD: usize = 9;
 pub const PACKET_CRC: usize = 4;
 /// Smallest and largest packet sizes (one coefficient always fits in the smallest).
@@ -48,9 +48,9 @@ pub enum StreamError {
     )]
     Truncated { len: usize, need: usize },
     #[error(
-        "not a shrinkwrap stream (it starts with {found:?}, expected \"SWPG\"); give a file written by `shrinkwrap encode`"
+        "not a shrinkwrap stream (it starts with \"{found}\", expected \"SWPG\"); give a file written by `shrinkwrap encode`"
     )]
-    BadMagic { found: Vec<u8> },
+    BadMagic { found: String },
     #[error(
         "stream format version {found} is not supported (this decoder reads version {VERSION}); re-encode it with this shrinkwrap"
     )]
@@ -77,6 +77,8 @@ pub struct Header {
     pub predictor: Predictor,
     /// Quantization: the step q is the largest bounding-box side of S_m divided by 2^bits.
     pub bits: u32,
+    /// The tangential components of the details use the step q·2^(bits − tangent_bits).
+    pub tangent_bits: u32,
     pub levels: u32,
     pub packet_bytes: usize,
     /// The bounding box's lower corner; base vertex i sits at origin + q·grid[i].
@@ -96,10 +98,11 @@ pub struct Coefficient {
     pub c: [i32; 3],
 }
 
-/// A packet that passed its checksum and parsed.
+/// A packet that passed its checksum and parsed: it holds the coefficients ranked
+/// `rank … rank + n − 1` in importance order (sorted by id, so the rank of each is not kept).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Packet {
-    pub seq: u32,
+    pub rank: u32,
     pub coefficients: Vec<Coefficient>,
 }
 
@@ -140,6 +143,12 @@ pub fn max_component(bits: u32) -> i64 {
 }
 
 impl Header {
+    /// Steps of the (t1, t2, n) components of a detail.
+    pub fn steps(&self) -> [f64; 3] {
+        let t = self.step * (1u64 << (self.bits - self.tangent_bits)) as f64;
+        [t, t, self.step]
+    }
+
     pub fn sizes(&self) -> Vec<(u64, u64)> {
         level_sizes(
             self.base_grid.len() as u64,
@@ -177,7 +186,7 @@ impl Header {
         b.push(self.bits as u8);
         b.extend_from_slice(&0u32.to_le_bytes()); // length, patched below
         b.push(self.levels as u8);
-        b.push(0);
+        b.push(self.tangent_bits as u8);
         b.extend_from_slice(&(self.packet_bytes as u16).to_le_bytes());
         for c in self.origin.to_array() {
             b.extend_from_slice(&c.to_le_bytes());
@@ -223,7 +232,7 @@ impl Header {
         }
         if bytes[..4] != MAGIC {
             return Err(StreamError::BadMagic {
-                found: bytes[..4].to_vec(),
+                found: bytes[..4].escape_ascii().to_string(),
             });
         }
         let u16_at = |o: usize| u16::from_le_bytes([bytes[o], bytes[o + 1]]);
@@ -268,6 +277,10 @@ impl Header {
             return bad(format!("quantization bits {bits} outside 1..={MAX_BITS}"));
         }
         let levels = bytes[12] as u32;
+        let tangent_bits = bytes[13] as u32;
+        if !(1..=bits).contains(&tangent_bits) {
+            return bad(format!("tangent bits {tangent_bits} outside 1..={bits}"));
+        }
         let packet_bytes = u16_at(14) as usize;
         if packet_bytes < MIN_PACKET {
             return bad(format!(
@@ -328,6 +341,7 @@ impl Header {
         let header = Header {
             predictor,
             bits,
+            tangent_bits,
             levels,
             packet_bytes,
             origin,
@@ -394,7 +408,7 @@ pub fn payload_bits(packet_bytes: usize) -> usize {
 
 /// Write one packet (coefficients sorted by id, known to fit).
 pub fn write_packet(
-    seq: u32,
+    rank: u32,
     coeffs: &[Coefficient],
     id_bits: u32,
     packet_bytes: usize,
@@ -403,7 +417,7 @@ pub fn write_packet(
     let (ks, bits) = packet_cost(coeffs, id_bits);
     debug_assert!(bits <= payload_bits(packet_bytes));
     let mut b = Vec::with_capacity(packet_bytes);
-    b.extend_from_slice(&seq.to_le_bytes());
+    b.extend_from_slice(&rank.to_le_bytes());
     b.extend_from_slice(&(coeffs.len() as u16).to_le_bytes());
     b.extend(ks.iter().map(|&k| k as u8));
     let mut w = BitWriter::new();
@@ -444,14 +458,14 @@ pub fn parse_packet(bytes: &[u8], header: &Header, stream_id: u32) -> Result<Pac
     if h.finalize().to_le_bytes() != crc {
         return Err(PacketFault::Checksum);
     }
-    let seq = u32::from_le_bytes(body[0..4].try_into().unwrap());
+    let rank = u32::from_le_bytes(body[0..4].try_into().unwrap());
     let n = u16::from_le_bytes([body[4], body[5]]) as usize;
     let ks = [body[6] as u32, body[7] as u32, body[8] as u32];
     let slots = header.slots();
     let id_bits = header.id_bits();
     let limit = max_component(header.bits);
     let max_code = header.bits + 5;
-    if seq >= header.packets || n == 0 || ks.iter().any(|&k| k > 31) {
+    if n == 0 || rank as u64 + n as u64 > header.coefficients as u64 || ks.iter().any(|&k| k > 31) {
         return Err(PacketFault::Invalid);
     }
     let mut r = BitReader::new(&body[PACKET_HEAD..]);
@@ -482,5 +496,5 @@ pub fn parse_packet(bytes: &[u8], header: &Header, stream_id: u32) -> Result<Pac
         }
         coefficients.push(Coefficient { id: id as u32, c });
     }
-    Ok(Packet { seq, coefficients })
+    Ok(Packet { rank, coefficients })
 }
