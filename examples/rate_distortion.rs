@@ -239,7 +239,7 @@ fn table(studies: &[Study]) -> String {
         );
         let _ = writeln!(
             s,
-            "| packets | Loop bytes | coeffs | Hausdorff | RMS | meshopt at that budget: bytes, triangles, Hausdorff, RMS | Butterfly bytes | coeffs | Hausdorff | RMS | meshopt at that budget: bytes, triangles, Hausdorff, RMS |"
+            "| fraction | Loop bytes | coeffs | Hausdorff | RMS | meshopt at that budget: bytes, triangles, Hausdorff, RMS | Butterfly bytes | coeffs | Hausdorff | RMS | meshopt at that budget: bytes, triangles, Hausdorff, RMS |"
         );
         let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
         for i in 0..FRACTIONS.len() {
