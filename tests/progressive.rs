@@ -519,6 +519,29 @@ fn damaged_headers_are_typed_errors() {
 }
 
 #[test]
+fn hierarchies_that_do_not_nest_are_refused() {
+    let mut levels = odd_hierarchy(2);
+    levels[2].faces.swap(0, 5);
+    let e = Hierarchy::from_levels(&levels).unwrap_err();
+    assert!(matches!(e, StreamError::Hierarchy { .. }), "{e}");
+    assert!(
+        e.to_string().contains("not the subdivision of level_0"),
+        "{e}"
+    );
+    let mut levels = odd_hierarchy(1);
+    levels[1].faces.pop();
+    let e = Hierarchy::from_levels(&levels).unwrap_err();
+    assert!(e.to_string().contains("times a power of 4"), "{e}");
+    let e = Hierarchy::from_levels(&levels[..1]).unwrap_err();
+    assert!(e.to_string().contains("only level_0"), "{e}");
+    // An open base (one face removed) cannot start a stream.
+    let mut levels = odd_hierarchy(1);
+    levels[0].faces.pop();
+    let e = Hierarchy::from_levels(&levels).unwrap_err();
+    assert!(e.to_string().contains("closed oriented 2-manifold"), "{e}");
+}
+
+#[test]
 fn error_does_not_grow_as_the_fraction_grows() {
     let (input, levels) = ellipsoid();
     let h = Hierarchy::from_levels(levels).unwrap();
