@@ -98,6 +98,9 @@ pub enum Error {
     Render { adapter: String, message: String },
     #[error("{path}: {message}")]
     NotAHierarchy { path: PathBuf, message: String },
+    // ---- progressive transmission ----------------------------------------------------------
+    #[error(transparent)]
+    Stream(#[from] crate::progressive::StreamError),
 }
 
 impl Error {
@@ -125,6 +128,7 @@ impl Error {
             Error::NoAdapter { .. } => "no_adapter",
             Error::Render { .. } => "render",
             Error::NotAHierarchy { .. } => "not_a_hierarchy",
+            Error::Stream(_) => "stream",
         }
     }
 }

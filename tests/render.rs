@@ -201,30 +201,33 @@ fn neighbouring_patches_get_different_colours_in_the_picture() {
     let base = &result.hierarchy.levels[0];
     let level = &result.hierarchy.levels[2];
     let patch = render::patch_colors(base);
-    // Exact colours: no shading, no wire.
-    let ropts = RenderOptions {
-        size: 512,
-        shaded: false,
-        wireframe: false,
-        ..Default::default()
-    };
-    let camera = Camera::fit(level, &ropts);
-    let img = render::draw_level(&r, level, 2, &patch, &camera, &ropts).unwrap();
-
     // The colour seen at the centre of each base patch that faces the camera: the centre of
     // the middle child (3) of the middle child (3) of base face b is level-2 face 16b + 15.
+    // Three views round the shape, so that most patches are seen.
     let mut seen: HashMap<usize, [u8; 3]> = HashMap::new();
-    for b in 0..base.faces.len() {
-        let f = 16 * b + 15;
-        let n = level.face_normal_scaled(f).normalize().as_vec3();
-        if n.dot(camera.eye_dir) < 0.4 {
-            continue; // turned away (the ellipsoid is convex: facing means visible)
+    for azimuth in [30.0f32, 150.0, 270.0] {
+        // Exact colours: no shading, no wire.
+        let ropts = RenderOptions {
+            size: 512,
+            shaded: false,
+            wireframe: false,
+            azimuth_deg: azimuth,
+            ..Default::default()
+        };
+        let camera = Camera::fit(level, &ropts);
+        let img = render::draw_level(&r, level, 2, &patch, &camera, &ropts).unwrap();
+        for b in 0..base.faces.len() {
+            let f = 16 * b + 15;
+            let n = level.face_normal_scaled(f).normalize().as_vec3();
+            if n.dot(camera.eye_dir) < 0.4 {
+                continue; // turned away (the ellipsoid is convex: facing means visible)
+            }
+            let c: Vec3 = level.corners(f).iter().map(|p| p.as_vec3()).sum::<Vec3>() / 3.0;
+            let (x, y, _) = camera.project(c);
+            let px = img.pixel(x as u32, y as u32);
+            assert_eq!(px, PALETTE[patch[b]], "base patch {b} at pixel ({x}, {y})");
+            seen.insert(b, px);
         }
-        let c: Vec3 = level.corners(f).iter().map(|p| p.as_vec3()).sum::<Vec3>() / 3.0;
-        let (x, y, _) = camera.project(c);
-        let px = img.pixel(x as u32, y as u32);
-        assert_eq!(px, PALETTE[patch[b]], "base patch {b} at pixel ({x}, {y})");
-        seen.insert(b, px);
     }
     let mut pairs = 0;
     for (a, b) in edge_neighbours(base) {
