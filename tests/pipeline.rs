@@ -114,14 +114,19 @@ fn hierarchy_invariants_on_generated_shapes() {
 
 /// The demo shape (a U-bent tube ending in a thin finger) stays close to its input. The bound
 /// is loose on purpose: it guards against regressions, it is not the quality goal (measured:
-/// Hausdorff 3.6%, RMS 0.20% of the diagonal at level 4).
+/// Hausdorff 2.3%, RMS 0.12% of the diagonal at level 4).
 #[test]
 fn demo_shape_remeshes_with_bounded_error() {
     let r = run(shapes::demo_shape(), 4);
     check_hierarchy("demo", &r);
     let d = r.summary.distances.as_ref().unwrap();
-    assert!(d.hausdorff < 0.05, "Hausdorff {}", d.hausdorff);
-    assert!(d.rms < 0.005, "RMS {}", d.rms);
+    eprintln!(
+        "demo level 4: Hausdorff {:.3}% RMS {:.4}%",
+        d.hausdorff * 100.0,
+        d.rms * 100.0
+    );
+    assert!(d.hausdorff < 0.035, "Hausdorff {}", d.hausdorff);
+    assert!(d.rms < 0.0025, "RMS {}", d.rms);
 }
 
 /// The optional sphere-domain shape optimisation keeps every invariant, and it improves the
@@ -200,8 +205,8 @@ fn every_real_mesh_remeshes_to_level_5() {
         );
         check_hierarchy(name, &r);
         // Regression bounds, looser than the goals (see README "Results").
-        assert!(d.hausdorff < 0.04, "{name}: Hausdorff {}", d.hausdorff);
-        assert!(d.rms < 0.003, "{name}: RMS {}", d.rms);
+        assert!(d.hausdorff < 0.025, "{name}: Hausdorff {}", d.hausdorff);
+        assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
         if ["spot.obj", "fandisk.off", "igea.ply"].contains(&name) {
             assert!(
                 s.angles.p1_deg > 10.0,
