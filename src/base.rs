@@ -9,8 +9,10 @@
 //! S0 = F(C).
 //!
 //! Departures from the paper: several non-adjacent edges are split per round (the paper splits
-//! one), and a relaxation step that would flip a cell of C on the sphere is undone for the
-//! vertices involved, so C stays a valid spherical triangulation.
+//! one), a relaxation step that would flip a cell of C on the sphere is undone for the
+//! vertices involved, so C stays a valid spherical triangulation, and after each relaxation
+//! C's edges are flipped towards a Delaunay triangulation of its vertices' points on M (the
+//! relaxation equalises areas, not shapes; see [`BaseOptions::flip_rounds`]).
 
 use crate::mesh::Topology;
 use crate::{TriMesh, metrics::coefficient_of_variation};
@@ -30,6 +32,13 @@ pub struct BaseOptions {
     pub max_faces: usize,
     /// Smallest fraction of M's area that S0's flat triangles must cover. Default 0.7.
     pub min_cover: f64,
+    /// Rounds of Delaunay edge flips (on S0's points on M) after each relaxation; 0 = none.
+    /// Equal-area relaxation on an anisotropic sphere map leaves long thin base triangles,
+    /// and every level inherits their shape. Measured at level 5, 0 → 4 rounds: spot
+    /// 1st-percentile angle 13.2° → 19.5°, fandisk 27.2° → 32.6°, hammer patch-area CV
+    /// 0.51 → 0.29, scorpion Hausdorff 1.07% → 0.80%; horse is the exception (faces under 5°
+    /// 295 → 796). Default 4.
+    pub flip_rounds: usize,
 }
 
 impl Default for BaseOptions {
@@ -39,6 +48,7 @@ impl Default for BaseOptions {
             cv_target: 0.1,
             max_faces: 128,
             min_cover: 0.7,
+            flip_rounds: 4,
         }
     }
 }
@@ -192,6 +202,18 @@ pub fn build(
     let mut relax_steps = 0;
     loop {
         relax_steps += relax_round(&mut pts, &faces, &adj, &mut cells);
+        if opts.flip_rounds > 0 {
+            // Flip to a Delaunay triangulation of S0's vertices on M, then settle the areas.
+            for _ in 0..opts.flip_rounds {
+                if delaunay_flips(&pts, &mut faces, &eval(&pts)) == 0 {
+                    break;
+                }
+                adj = face_adjacency(&faces);
+                cells.cell.iter_mut().for_each(|c| *c = 0);
+                cells.assign(&pts, &faces, &adj);
+                relax_steps += relax_round(&mut pts, &faces, &adj, &mut cells);
+            }
+        }
         let areas = cells.areas(faces.len());
         let cv = coefficient_of_variation(&areas);
         let want_more = match opts.target_faces {
@@ -335,6 +357,75 @@ fn relax_round(
 /// Split up to `budget` edges with the largest summed area of their two cells (the paper's
 /// rule), no cell twice. The new vertex is the spherical midpoint; both cells are bisected.
 /// Returns splits made.
+/// One pass of edge flips towards a Delaunay triangulation of the base vertices' points on M
+/// (`on_m`): an edge is flipped when the two angles opposite it, measured on the flat
+/// triangles of S0, sum to more than π, and the flipped faces are positive on the sphere.
+/// Returns the number of flips.
+fn delaunay_flips(pts: &[DVec3], faces: &mut [[u32; 3]], on_m: &[DVec3]) -> usize {
+    let angle = |o: DVec3, p: DVec3, q: DVec3| (p - o).angle_between(q - o);
+    let positive = |a: DVec3, b: DVec3, c: DVec3| (b - a).cross(c - a).dot(a + b + c) > 1e-12;
+    let mut flips = 0;
+    let mut by_edge: HashMap<(u32, u32), usize> = HashMap::new();
+    let mut valence = vec![0usize; pts.len()];
+    for (f, t) in faces.iter().enumerate() {
+        for k in 0..3 {
+            by_edge.insert((t[k], t[(k + 1) % 3]), f);
+            valence[t[k] as usize] += 1;
+        }
+    }
+    let mut touched = vec![false; faces.len()];
+    for f in 0..faces.len() {
+        for k in 0..3 {
+            if touched[f] {
+                break;
+            }
+            let t = faces[f];
+            let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+            let Some(&g) = by_edge.get(&(b, a)) else {
+                continue;
+            };
+            if touched[g] || valence[a as usize] <= 3 || valence[b as usize] <= 3 {
+                continue;
+            }
+            let u = faces[g];
+            let d = u[(u.iter().position(|&x| x == b).unwrap_or(0) + 2) % 3];
+            if by_edge.contains_key(&(c, d)) || by_edge.contains_key(&(d, c)) {
+                continue;
+            }
+            let (pa, pb, pc, pd) = (
+                on_m[a as usize],
+                on_m[b as usize],
+                on_m[c as usize],
+                on_m[d as usize],
+            );
+            if angle(pc, pa, pb) + angle(pd, pa, pb) <= std::f64::consts::PI + 1e-9 {
+                continue;
+            }
+            let (sa, sb, sc, sd) = (
+                pts[a as usize],
+                pts[b as usize],
+                pts[c as usize],
+                pts[d as usize],
+            );
+            if !positive(sa, sd, sc) || !positive(sd, sb, sc) {
+                continue;
+            }
+            faces[f] = [a, d, c];
+            faces[g] = [d, b, c];
+            by_edge.insert((c, d), f);
+            by_edge.insert((d, c), g);
+            touched[f] = true;
+            touched[g] = true;
+            valence[a as usize] -= 1;
+            valence[b as usize] -= 1;
+            valence[c as usize] += 1;
+            valence[d as usize] += 1;
+            flips += 1;
+        }
+    }
+    flips
+}
+
 fn split_largest(
     pts: &mut Vec<DVec3>,
     faces: &mut Vec<[u32; 3]>,
