@@ -83,6 +83,12 @@ pub enum Error {
     Parameterization(String),
     #[error("invalid option: {0}")]
     InvalidOption(String),
+    #[error(
+        "no {wanted} adapter found (adapters seen: {found}); install a Vulkan driver (without a GPU: apt-get install mesa-vulkan-drivers libvulkan1 for lavapipe) or use --backend cpu"
+    )]
+    NoGpuAdapter { wanted: &'static str, found: String },
+    #[error("cannot open a device on GPU adapter {adapter}: {message}; use --backend cpu")]
+    GpuDevice { adapter: String, message: String },
     #[error("{stage} failed: {message}")]
     Pipeline {
         stage: &'static str,

@@ -9,11 +9,13 @@
 //! - [`subdivide`]: the 1-to-4 split that links the levels (Sect. 2);
 //! - [`kernels`]: the heavy loops (umbrella relaxation, sphere evaluation, ray projection) as
 //!   CPU references of the GPU kernels (Sect. 4, 7);
+//! - [`gpu`]: the same kernels in WGSL through wgpu (adapter choice, buffers, dispatch);
 //! - [`wrap`]: the multi-level shrink wrapping that drives them (Sect. 4, 7);
 //! - [`metrics`]: distances and shape statistics of the result.
 
 pub mod base;
 pub mod error;
+pub mod gpu;
 pub mod kernels;
 pub mod mesh;
 pub mod remesh;

@@ -8,6 +8,7 @@
 use super::Vec4;
 use bytemuck::{Pod, Zeroable};
 use obvhs::{BvhBuildParams, aabb::Aabb, bvh2::builder::build_bvh2};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 /// One node of the BVH. Mirrors WGSL `struct BvhNode` (48 bytes) and obvhs' `Bvh2Node`.
@@ -39,6 +40,9 @@ pub struct MeshBvh {
     pub vertices: Vec<Vec4>,
     /// Faces (three vertex indices, w = 0).
     pub faces: Vec<[u32; 4]>,
+    /// Unique per build: the GPU backend uploads a BVH once and finds it again by this id, so
+    /// a `MeshBvh` must not be changed after it is built (clones share the id and contents).
+    id: u64,
 }
 
 impl MeshBvh {
@@ -70,12 +74,19 @@ impl MeshBvh {
             &mut Duration::default(),
         );
         let nodes: Vec<BvhNode> = bytemuck::cast_slice(&bvh.nodes).to_vec();
+        static NEXT_ID: AtomicU64 = AtomicU64::new(1);
         Self {
             nodes,
             prim_indices: bvh.primitive_indices,
             vertices,
             faces: faces.iter().map(|f| [f[0], f[1], f[2], 0]).collect(),
+            id: NEXT_ID.fetch_add(1, Ordering::Relaxed),
         }
+    }
+
+    /// See the field `id`.
+    pub fn id(&self) -> u64 {
+        self.id
     }
 
     #[inline]

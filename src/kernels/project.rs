@@ -86,3 +86,62 @@ pub fn project(rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint> {
         .collect_into_vec(&mut out);
     out
 }
+
+// ---- GPU dispatch (shaders/project.wgsl) -----------------------------------------------------
+
+use crate::gpu::{Chunk, Dispatch, GpuKernels, GpuLimit, Job};
+
+impl GpuKernels {
+    /// Record `project` over `rays` (uploaded now; the BVH is uploaded once and cached).
+    /// `None` when there is nothing to dispatch (no rays or no faces).
+    pub fn project_job(
+        &self,
+        rays: &[ProjectRay],
+        mesh: &MeshBvh,
+    ) -> Result<Option<Job>, GpuLimit> {
+        if rays.is_empty() || mesh.nodes.is_empty() {
+            return Ok(None);
+        }
+        let bvh = self.bvh_buffers(mesh)?;
+        let plan = self.plan(rays.len(), &[32, 32], None)?;
+        let pipeline = &self.pipelines.project;
+        let rays_a = self.upload("rays", rays);
+        let out = self.output::<SurfacePoint>("project out", rays.len());
+        let dispatches = plan
+            .iter()
+            .map(|c| {
+                let chunk = self.uniform(
+                    "chunk",
+                    &Chunk {
+                        first: c.first,
+                        count: c.count,
+                        slot_base: 0,
+                        pad: 0,
+                    },
+                );
+                let (first, count) = (c.first as u64, c.count as u64);
+                let bind_group = self.bind_group(
+                    pipeline,
+                    &[
+                        (0, chunk.as_entire_binding()),
+                        (1, rays_a.window(first, count)),
+                        (2, out.window(first, count)),
+                        (3, bvh.nodes.whole()),
+                        (4, bvh.prim_indices.whole()),
+                        (5, bvh.vertices.whole()),
+                        (6, bvh.faces.whole()),
+                    ],
+                );
+                Dispatch {
+                    pipeline: pipeline.clone(),
+                    bind_group,
+                    invocations: c.count,
+                }
+            })
+            .collect();
+        Ok(Some(Job {
+            dispatches,
+            output: out,
+        }))
+    }
+}

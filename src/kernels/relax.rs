@@ -80,13 +80,15 @@ pub fn relax_invocation(
             let (pa, pb) = (v3(surface[a as usize]), v3(surface[b as usize]));
             let e = pb - pa;
             let towards = n.cross(e).normalize_or_zero();
-            apex += (pa + pb) * 0.5 + towards * (0.866_025_4 * e.length());
+            apex += (pa + pb) * 0.5;
+            apex += towards * (0.866_025_4 * e.length());
         }
         let count = (hi - lo) as f32;
-        let target = (centre / wsum) * (1.0 - params.shape) + (apex / count) * params.shape;
-        let mut step = (target - p) * params.alpha;
-        step -= n * n.dot(step);
-        return v4(p + step);
+        let mean = centre / wsum;
+        let target = mean + (apex / count - mean) * params.shape;
+        let step = (target - p) * params.alpha;
+        // The normal part removed after the move, in the shader's order.
+        return v4((p + step) - n * n.dot(step));
     }
     let mut centre_sphere = Vec3::ZERO;
     for k in lo..hi {
@@ -152,4 +154,256 @@ pub fn density(ring_offsets: &[u32], ring: &[u32], surface: &[Vec4], out: &mut V
         .into_par_iter()
         .map(|id| density_invocation(id, ring_offsets, ring, surface))
         .collect_into_vec(out);
+}
+
+// ---- GPU dispatch (shaders/relax.wgsl) -------------------------------------------------------
+
+use crate::gpu::{Array, Chunk, Dispatch, GpuKernels, GpuLimit, Job};
+
+impl GpuKernels {
+    /// Record one `relax` step on the GPU: the buffers in binding order, `surface` and
+    /// `sphere` already resident (so a ping-pong loop can pass last step's output). The job
+    /// writes `vertex_count` positions (or pre-images) to its output.
+    #[allow(clippy::too_many_arguments)]
+    pub fn relax_job(
+        &self,
+        params: &RelaxParams,
+        ring_offsets: &[u32],
+        ring: &[u32],
+        fan: &[[u32; 2]],
+        surface: &Array,
+        sphere: &Array,
+        density: &[f32],
+        normals: &[Vec4],
+    ) -> Result<Job, GpuLimit> {
+        let out = self.output::<Vec4>("relax out", params.vertex_count as usize);
+        self.relax_job_into(
+            params,
+            ring_offsets,
+            ring,
+            fan,
+            surface,
+            sphere,
+            &self.upload("density", density),
+            normals,
+            out,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn relax_job_into(
+        &self,
+        params: &RelaxParams,
+        ring_offsets: &[u32],
+        ring: &[u32],
+        fan: &[[u32; 2]],
+        surface: &Array,
+        sphere: &Array,
+        density: &Array,
+        normals: &[Vec4],
+        out: Array,
+    ) -> Result<Job, GpuLimit> {
+        let n = params.vertex_count as usize;
+        for (what, a) in [
+            ("surface", surface),
+            ("sphere", sphere),
+            ("density", density),
+        ] {
+            self.check_whole(what, a.bytes as usize)?;
+        }
+        let normal_stride = if normals.is_empty() { 0 } else { 16 };
+        let plan = self.plan(n, &[4, 16, normal_stride], Some((ring_offsets, &[4, 8])))?;
+        let pipeline = &self.pipelines.relax;
+        let params_buf = self.uniform("relax params", params);
+        let (offsets_a, ring_a, fan_a, normals_a) = (
+            self.upload("ring_offsets", ring_offsets),
+            self.upload("ring", ring),
+            self.upload("fan", fan),
+            self.upload("normals", normals),
+        );
+        let dispatches = plan
+            .iter()
+            .map(|c| {
+                let chunk = self.uniform(
+                    "chunk",
+                    &Chunk {
+                        first: c.first,
+                        count: c.count,
+                        slot_base: c.slot_base,
+                        pad: 0,
+                    },
+                );
+                let (first, count) = (c.first as u64, c.count as u64);
+                let slots = (c.slot_end - c.slot_base) as u64;
+                let normals_window = if normals.is_empty() {
+                    normals_a.whole()
+                } else {
+                    normals_a.window(first, count)
+                };
+                let bind_group = self.bind_group(
+                    pipeline,
+                    &[
+                        (0, params_buf.as_entire_binding()),
+                        (1, chunk.as_entire_binding()),
+                        (2, offsets_a.window(first, count + 1)),
+                        (3, ring_a.window(c.slot_base as u64, slots)),
+                        (4, fan_a.window(c.slot_base as u64, slots)),
+                        (5, surface.whole()),
+                        (6, sphere.whole()),
+                        (7, density.whole()),
+                        (8, normals_window),
+                        (9, out.window(first, count)),
+                    ],
+                );
+                Dispatch {
+                    pipeline: pipeline.clone(),
+                    bind_group,
+                    invocations: c.count,
+                }
+            })
+            .collect();
+        Ok(Job {
+            dispatches,
+            output: out,
+        })
+    }
+
+    /// `steps` Jacobi steps of `relax` on the GPU with ping-pong buffers: each step reads the
+    /// positions (MODE_SURFACE) or pre-images (MODE_SPHERE) the step before wrote; density
+    /// and normals stay fixed. Same result as calling [`relax`] `steps` times, feeding `out`
+    /// back.
+    #[allow(clippy::too_many_arguments)]
+    pub fn relax_iterate(
+        &self,
+        params: &RelaxParams,
+        ring_offsets: &[u32],
+        ring: &[u32],
+        fan: &[[u32; 2]],
+        surface: &[Vec4],
+        sphere: &[Vec4],
+        density: &[f32],
+        normals: &[Vec4],
+        steps: u32,
+    ) -> Result<Vec<Vec4>, GpuLimit> {
+        let jobs = self.relax_ping_pong(
+            params,
+            ring_offsets,
+            ring,
+            fan,
+            surface,
+            sphere,
+            density,
+            normals,
+        )?;
+        let order: Vec<&Job> = (0..steps as usize).map(|s| &jobs[s % 2]).collect();
+        let last = if steps == 0 {
+            let fixed = self.upload(
+                "relax input",
+                if params.mode == MODE_SURFACE {
+                    surface
+                } else {
+                    sphere
+                },
+            );
+            return Ok(self.read(&fixed, params.vertex_count as usize));
+        } else {
+            &jobs[(steps as usize - 1) % 2].output
+        };
+        Ok(self.run_and_read(&order, last, params.vertex_count as usize))
+    }
+
+    /// The two jobs of a ping-pong relaxation: `[A → B, B → A]`, where A holds the moving
+    /// array (surface or sphere, by mode) at the start.
+    #[allow(clippy::too_many_arguments)]
+    pub fn relax_ping_pong(
+        &self,
+        params: &RelaxParams,
+        ring_offsets: &[u32],
+        ring: &[u32],
+        fan: &[[u32; 2]],
+        surface: &[Vec4],
+        sphere: &[Vec4],
+        density: &[f32],
+        normals: &[Vec4],
+    ) -> Result<[Job; 2], GpuLimit> {
+        let n = params.vertex_count as usize;
+        let surface_mode = params.mode == MODE_SURFACE;
+        let moving = if surface_mode { surface } else { sphere };
+        let a = self.upload("ping", &moving[..n]);
+        let b = self.upload("pong", &moving[..n]);
+        let fixed = self.upload("fixed", if surface_mode { sphere } else { surface });
+        let density = self.upload("density", density);
+        let job = |from: &Array, to: &Array| {
+            let (s, p) = if surface_mode {
+                (from, &fixed)
+            } else {
+                (&fixed, from)
+            };
+            self.relax_job_into(
+                params,
+                ring_offsets,
+                ring,
+                fan,
+                s,
+                p,
+                &density,
+                normals,
+                to.clone(),
+            )
+        };
+        Ok([job(&a, &b)?, job(&b, &a)?])
+    }
+
+    /// Record one `density` dispatch over `surface` (resident).
+    pub fn density_job(
+        &self,
+        ring_offsets: &[u32],
+        ring: &[u32],
+        surface: &Array,
+    ) -> Result<Job, GpuLimit> {
+        let n = ring_offsets.len().saturating_sub(1);
+        self.check_whole("surface", surface.bytes as usize)?;
+        let plan = self.plan(n, &[4, 4], Some((ring_offsets, &[4])))?;
+        let pipeline = &self.pipelines.density;
+        let (offsets_a, ring_a) = (
+            self.upload("ring_offsets", ring_offsets),
+            self.upload("ring", ring),
+        );
+        let out = self.output::<f32>("density out", n);
+        let dispatches = plan
+            .iter()
+            .map(|c| {
+                let chunk = self.uniform(
+                    "chunk",
+                    &Chunk {
+                        first: c.first,
+                        count: c.count,
+                        slot_base: c.slot_base,
+                        pad: 0,
+                    },
+                );
+                let (first, count) = (c.first as u64, c.count as u64);
+                let slots = (c.slot_end - c.slot_base) as u64;
+                let bind_group = self.bind_group(
+                    pipeline,
+                    &[
+                        (1, chunk.as_entire_binding()),
+                        (2, offsets_a.window(first, count + 1)),
+                        (3, ring_a.window(c.slot_base as u64, slots)),
+                        (5, surface.whole()),
+                        (10, out.window(first, count)),
+                    ],
+                );
+                Dispatch {
+                    pipeline: pipeline.clone(),
+                    bind_group,
+                    invocations: c.count,
+                }
+            })
+            .collect();
+        Ok(Job {
+            dispatches,
+            output: out,
+        })
+    }
 }

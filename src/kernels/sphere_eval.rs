@@ -98,3 +98,65 @@ pub fn sphere_eval(queries: &[Vec4], sphere: &MeshBvh, surface: &[Vec4]) -> Vec<
         .collect_into_vec(&mut out);
     out
 }
+
+// ---- GPU dispatch (shaders/sphere_eval.wgsl) -------------------------------------------------
+
+use crate::gpu::{Chunk, Dispatch, GpuKernels, GpuLimit, Job};
+
+impl GpuKernels {
+    /// Record `sphere_eval` over `queries` (uploaded now; the BVH and `surface` are uploaded
+    /// once and cached). `None` when there is nothing to dispatch (no queries or no faces).
+    pub fn sphere_eval_job(
+        &self,
+        queries: &[Vec4],
+        sphere: &MeshBvh,
+        surface: &[Vec4],
+    ) -> Result<Option<Job>, GpuLimit> {
+        if queries.is_empty() || sphere.nodes.is_empty() {
+            return Ok(None);
+        }
+        let bvh = self.bvh_buffers(sphere)?;
+        let surface = self.cached_surface(surface)?;
+        let plan = self.plan(queries.len(), &[16, 32], None)?;
+        let pipeline = &self.pipelines.sphere_eval;
+        let queries_a = self.upload("queries", queries);
+        let out = self.output::<SurfacePoint>("sphere_eval out", queries.len());
+        let dispatches = plan
+            .iter()
+            .map(|c| {
+                let chunk = self.uniform(
+                    "chunk",
+                    &Chunk {
+                        first: c.first,
+                        count: c.count,
+                        slot_base: 0,
+                        pad: 0,
+                    },
+                );
+                let (first, count) = (c.first as u64, c.count as u64);
+                let bind_group = self.bind_group(
+                    pipeline,
+                    &[
+                        (0, chunk.as_entire_binding()),
+                        (1, queries_a.window(first, count)),
+                        (2, out.window(first, count)),
+                        (3, bvh.nodes.whole()),
+                        (4, bvh.prim_indices.whole()),
+                        (5, bvh.vertices.whole()),
+                        (6, bvh.faces.whole()),
+                        (7, surface.whole()),
+                    ],
+                );
+                Dispatch {
+                    pipeline: pipeline.clone(),
+                    bind_group,
+                    invocations: c.count,
+                }
+            })
+            .collect();
+        Ok(Some(Job {
+            dispatches,
+            output: out,
+        }))
+    }
+}
