@@ -1,9 +1,9 @@
 //! The `shrinkwrap` command line: `remesh` a mesh file, or run the built-in `demo`.
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use shrinkwrap::kernels::CpuKernels;
+use shrinkwrap::gpu::{self, Backend};
 use shrinkwrap::mesh::io;
 use shrinkwrap::{Options, Remeshed, TriMesh};
 use std::io::{IsTerminal, Write};
@@ -59,6 +59,36 @@ struct Common {
     /// No progress bars and no summary on stderr (errors are still printed).
     #[arg(short, long)]
     quiet: bool,
+    /// Where the kernels run: `cpu` (all cores), `gpu` (a hardware GPU, else a software
+    /// adapter such as lavapipe; an error if there is none), `auto` (a hardware GPU if there
+    /// is one, else the CPU). The choice and the adapter are printed and go into the report.
+    #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
+    backend: BackendArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BackendArg {
+    Cpu,
+    Gpu,
+    Auto,
+}
+
+impl From<BackendArg> for Backend {
+    fn from(b: BackendArg) -> Self {
+        match b {
+            BackendArg::Cpu => Backend::Cpu,
+            BackendArg::Gpu => Backend::Gpu,
+            BackendArg::Auto => Backend::Auto,
+        }
+    }
+}
+
+/// The backend a run used, for the report.
+#[derive(serde::Serialize)]
+struct BackendReport {
+    kind: &'static str,
+    adapter: Option<String>,
+    choice: String,
 }
 
 fn main() {
@@ -89,9 +119,10 @@ fn run(cli: Cli) -> Result<()> {
             refuse_overwrite(&input, &output)?;
             let loaded = io::read_mesh(&input)?;
             let notes = loaded.notes;
-            let result = run_remesh(loaded.mesh, &common, notes)?;
+            let (result, backend) = run_remesh(loaded.mesh, &common, notes)?;
             write_outputs(
                 &result,
+                &backend,
                 &output,
                 hierarchy.as_deref(),
                 common.report.as_deref(),
@@ -107,7 +138,7 @@ fn run(cli: Cli) -> Result<()> {
             let shape = shrinkwrap::shapes::demo_shape();
             let input = out.join("input.obj");
             io::write_mesh(&input, &shape)?;
-            let result = run_remesh(shape, &common, vec![])?;
+            let (result, backend) = run_remesh(shape, &common, vec![])?;
             let report = common
                 .report
                 .clone()
@@ -115,6 +146,7 @@ fn run(cli: Cli) -> Result<()> {
             let output = out.join("remeshed.obj");
             write_outputs(
                 &result,
+                &backend,
                 &output,
                 Some(&out.join("hierarchy")),
                 Some(&report),
@@ -156,17 +188,30 @@ fn refuse_overwrite(input: &Path, output: &Path) -> Result<()> {
     Ok(())
 }
 
-fn run_remesh(mesh: TriMesh, common: &Common, mut notes: Vec<String>) -> Result<Remeshed> {
+fn run_remesh(
+    mesh: TriMesh,
+    common: &Common,
+    mut notes: Vec<String>,
+) -> Result<(Remeshed, BackendReport)> {
+    let selected = gpu::select(common.backend.into())?;
+    if !common.quiet {
+        eprintln!("{}", selected.message);
+    }
     let mut opts = Options::default();
     opts.wrap.levels = common.levels;
     opts.base.target_faces = common.base_faces;
     let bar = Bars::new(!common.quiet && std::io::stderr().is_terminal());
     let progress = |stage: &str, done: usize, total: usize| bar.update(stage, done, total);
-    let mut result = shrinkwrap::remesh(mesh, &opts, &CpuKernels, &progress)?;
+    let mut result = shrinkwrap::remesh(mesh, &opts, &*selected.kernels, &progress)?;
     bar.finish();
     notes.append(&mut result.summary.notes);
     result.summary.notes = notes;
-    Ok(result)
+    let backend = BackendReport {
+        kind: selected.kind,
+        adapter: selected.adapter,
+        choice: selected.message,
+    };
+    Ok((result, backend))
 }
 
 /// Progress on a terminal: one bar per stage.
@@ -242,6 +287,7 @@ fn write_param(path: &Path, result: &Remeshed) -> Result<()> {
 
 fn write_outputs(
     result: &Remeshed,
+    backend: &BackendReport,
     output: &Path,
     hierarchy: Option<&Path>,
     report: Option<&Path>,
@@ -261,6 +307,7 @@ fn write_outputs(
         let json = serde_json::json!({
             "input": input.display().to_string(),
             "output": output.display().to_string(),
+            "backend": backend,
             "summary": result.summary,
         });
         io::write_atomically(report, |w: &mut dyn Write| {

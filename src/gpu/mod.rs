@@ -249,8 +249,8 @@ pub fn select(backend: Backend) -> Result<Selected> {
                 kind: "gpu",
             })
         }
-        Err(e @ Error::NoGpuAdapter { .. }) if backend == Backend::Auto => Ok(cpu(format!(
-            "backend: {} ({e}; --backend gpu runs on a software adapter if there is one)",
+        Err(Error::NoGpuAdapter { found, .. }) if backend == Backend::Auto => Ok(cpu(format!(
+            "backend: {} (auto: no hardware GPU adapter; adapters seen: {found}; --backend gpu runs on a software adapter if there is one)",
             CpuKernels.name()
         ))),
         Err(e) => Err(e),
