@@ -44,7 +44,9 @@ fn project(c: &mut Criterion) {
             .project_job(r, &bvh)
             .expect("fits the device")
             .expect("not empty");
-        g.bench_function(format!("gpu_kernel/{n}"), |b| b.iter(|| gk.run(&[&job])));
+        g.bench_function(format!("gpu_kernel/{n}"), |b| {
+            b.iter(|| gk.run(&[&job]).expect("GPU run"))
+        });
         g.bench_function(format!("gpu_call/{n}"), |b| b.iter(|| gk.project(r, &bvh)));
     }
     g.finish();

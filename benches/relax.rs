@@ -98,7 +98,9 @@ fn relax(c: &mut Criterion) {
                 &normals,
             )
             .expect("fits the device");
-        g.bench_function(format!("gpu_kernel/{n}"), |b| b.iter(|| gk.run(&[&job])));
+        g.bench_function(format!("gpu_kernel/{n}"), |b| {
+            b.iter(|| gk.run(&[&job]).expect("GPU run"))
+        });
         g.bench_function(format!("gpu_call/{n}"), |b| {
             b.iter(|| {
                 gk.relax(

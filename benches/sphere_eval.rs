@@ -37,7 +37,7 @@ fn sphere_eval(c: &mut Criterion) {
                 gk.upload("prims", &fresh.prim_indices);
                 gk.upload("vertices", &fresh.vertices);
                 gk.upload("faces", &fresh.faces);
-                gk.run(&[]);
+                gk.run(&[]).expect("GPU run");
             })
         });
     }
@@ -52,7 +52,9 @@ fn sphere_eval(c: &mut Criterion) {
             .sphere_eval_job(q, &sphere_bvh, &surface)
             .expect("fits the device")
             .expect("not empty");
-        g.bench_function(format!("gpu_kernel/{n}"), |b| b.iter(|| gk.run(&[&job])));
+        g.bench_function(format!("gpu_kernel/{n}"), |b| {
+            b.iter(|| gk.run(&[&job]).expect("GPU run"))
+        });
         g.bench_function(format!("gpu_call/{n}"), |b| {
             b.iter(|| gk.sphere_eval(q, &sphere_bvh, &surface))
         });

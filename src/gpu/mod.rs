@@ -15,8 +15,9 @@
 //! arrays and the CSR rings of a vertex range) are bound as windows of at most the storage
 //! binding limit (`max_storage_buffer_binding_size`, 128 MiB by default) and dispatched chunk by
 //! chunk. Arrays read at arbitrary indices (BVH nodes, mesh vertices, the positions relax
-//! reads at neighbours) are bound whole; where one exceeds the device's limit the call runs on
-//! the CPU reference instead, and [`Kernels::name`] reports how many calls did.
+//! reads at neighbours) are bound whole; where one exceeds the device's limit (or the device
+//! fails) the call runs on the CPU reference instead, and [`Kernels::name`] reports how many
+//! calls did.
 
 use crate::kernels::{self, CpuKernels, Kernels, MeshBvh, ProjectRay, RelaxParams, SurfacePoint};
 use crate::kernels::{BvhNode, Vec4};
@@ -345,13 +346,15 @@ pub fn plan_chunks(
     Some(out)
 }
 
-/// Why a call could not run on the GPU.
+/// Why a call could not run on the GPU (the [`Kernels`] methods then run the CPU reference).
 #[derive(Debug)]
-pub enum GpuLimit {
+pub enum GpuFailure {
     /// An array bound whole is larger than the device's storage binding limit.
     WholeArrayTooLarge { what: &'static str, bytes: u64 },
     /// Even one granule of invocations does not fit the window limit.
     WindowTooSmall { limit: u64 },
+    /// The device failed while waiting or reading back (lost, out of memory, timed out).
+    Device(String),
 }
 
 // ---- buffers and jobs -----------------------------------------------------------------------
@@ -503,21 +506,23 @@ impl GpuKernels {
         n: usize,
         strides: &[u64],
         csr: Option<(&[u32], &[u64])>,
-    ) -> std::result::Result<Vec<ChunkPlan>, GpuLimit> {
+    ) -> std::result::Result<Vec<ChunkPlan>, GpuFailure> {
         let max_count = self.device.limits().max_compute_workgroups_per_dimension * WORKGROUP;
-        plan_chunks(n, strides, csr, self.window_limit, max_count).ok_or(GpuLimit::WindowTooSmall {
-            limit: self.window_limit,
-        })
+        plan_chunks(n, strides, csr, self.window_limit, max_count).ok_or(
+            GpuFailure::WindowTooSmall {
+                limit: self.window_limit,
+            },
+        )
     }
 
     pub(crate) fn check_whole(
         &self,
         what: &'static str,
         bytes: usize,
-    ) -> std::result::Result<(), GpuLimit> {
+    ) -> std::result::Result<(), GpuFailure> {
         let bytes = bytes as u64;
         if bytes > self.whole_limit() || bytes > self.device.limits().max_buffer_size {
-            Err(GpuLimit::WholeArrayTooLarge { what, bytes })
+            Err(GpuFailure::WholeArrayTooLarge { what, bytes })
         } else {
             Ok(())
         }
@@ -599,7 +604,7 @@ impl GpuKernels {
     }
 
     /// The BVH's buffers, uploaded once per `MeshBvh` (cached by its id).
-    pub fn bvh_buffers(&self, bvh: &MeshBvh) -> std::result::Result<BvhBuffers, GpuLimit> {
+    pub fn bvh_buffers(&self, bvh: &MeshBvh) -> std::result::Result<BvhBuffers, GpuFailure> {
         let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((_, b)) = cache.bvhs.iter().find(|(id, _)| *id == bvh.id()) {
             return Ok(b.clone());
@@ -625,7 +630,7 @@ impl GpuKernels {
     }
 
     /// `data` uploaded, reusing the last upload when the contents are the same.
-    pub(crate) fn cached_surface(&self, data: &[Vec4]) -> std::result::Result<Array, GpuLimit> {
+    pub(crate) fn cached_surface(&self, data: &[Vec4]) -> std::result::Result<Array, GpuFailure> {
         let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((c, a)) = &cache.surface
             && c[..] == data[..]
@@ -650,15 +655,16 @@ impl GpuKernels {
         }
     }
 
-    fn wait(&self) {
-        // A device lost or a timeout leaves the outputs unwritten; wgpu reports validation
-        // errors itself.
-        let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
+    fn wait(&self) -> std::result::Result<(), GpuFailure> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| GpuFailure::Device(e.to_string()))
     }
 
     /// Run `jobs` in order (one compute pass each, so each sees the writes of the one before)
     /// and wait for them.
-    pub fn run(&self, jobs: &[&Job]) {
+    pub fn run(&self, jobs: &[&Job]) -> std::result::Result<(), GpuFailure> {
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
@@ -666,16 +672,21 @@ impl GpuKernels {
             self.encode(&mut encoder, job);
         }
         self.queue.submit([encoder.finish()]);
-        self.wait();
+        self.wait()
     }
 
     /// Download the first `n` elements of an array.
-    pub fn read<T: Pod>(&self, array: &Array, n: usize) -> Vec<T> {
+    pub fn read<T: Pod>(&self, array: &Array, n: usize) -> std::result::Result<Vec<T>, GpuFailure> {
         self.run_and_read(&[], array, n)
     }
 
     /// Run `jobs`, then download the first `n` elements of `array`, in one submission.
-    pub fn run_and_read<T: Pod>(&self, jobs: &[&Job], array: &Array, n: usize) -> Vec<T> {
+    pub fn run_and_read<T: Pod>(
+        &self,
+        jobs: &[&Job],
+        array: &Array,
+        n: usize,
+    ) -> std::result::Result<Vec<T>, GpuFailure> {
         let bytes = (n * std::mem::size_of::<T>()) as u64;
         let mut encoder = self
             .device
@@ -685,8 +696,8 @@ impl GpuKernels {
         }
         if bytes == 0 {
             self.queue.submit([encoder.finish()]);
-            self.wait();
-            return Vec::new();
+            self.wait()?;
+            return Ok(Vec::new());
         }
         let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("staging"),
@@ -697,30 +708,35 @@ impl GpuKernels {
         encoder.copy_buffer_to_buffer(&array.buffer, 0, &staging, 0, bytes);
         self.queue.submit([encoder.finish()]);
         let slice = staging.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |_| {});
-        self.wait();
+        let mapped = std::sync::Arc::new(Mutex::new(None));
+        let flag = mapped.clone();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            *flag.lock().unwrap_or_else(|e| e.into_inner()) = Some(r.is_ok());
+        });
+        self.wait()?;
+        if *mapped.lock().unwrap_or_else(|e| e.into_inner()) != Some(true) {
+            return Err(GpuFailure::Device(
+                "the readback buffer could not be mapped".into(),
+            ));
+        }
         let out = {
             let view = slice
                 .get_mapped_range()
-                .expect("the staging buffer was mapped by the wait above");
+                .map_err(|e| GpuFailure::Device(e.to_string()))?;
             bytemuck::pod_collect_to_vec(&view[..])
         };
         staging.unmap();
-        out
+        Ok(out)
     }
 
     /// Run one job and download its output (`n` elements).
-    pub fn execute<T: Pod>(&self, job: &Job, n: usize) -> Vec<T> {
+    pub fn execute<T: Pod>(&self, job: &Job, n: usize) -> std::result::Result<Vec<T>, GpuFailure> {
         self.run_and_read(&[job], &job.output, n)
     }
 
-    fn fallback(&self, why: GpuLimit) {
-        let n = self.cpu_fallbacks.fetch_add(1, Ordering::Relaxed);
-        if n == 0 {
-            eprintln!(
-                "note: a kernel call ran on the CPU reference instead of the GPU ({why:?}); further ones are counted in the backend name"
-            );
-        }
+    /// Count a call that runs on the CPU reference instead (reported by [`Kernels::name`]).
+    fn fallback(&self, _why: GpuFailure) {
+        self.cpu_fallbacks.fetch_add(1, Ordering::Relaxed);
     }
 }
 
@@ -729,8 +745,9 @@ impl Kernels for GpuKernels {
         let n = self.cpu_fallbacks();
         let mut s = format!("gpu: {}", describe(&self.info));
         if n > 0 {
-            s +=
-                &format!("; {n} kernel calls on the CPU (an array over the storage binding limit)");
+            s += &format!(
+                "; {n} kernel calls ran on the CPU reference (an array over the device's limits, or a device failure)"
+            );
         }
         s
     }
@@ -748,17 +765,20 @@ impl Kernels for GpuKernels {
         out: &mut Vec<Vec4>,
     ) {
         let n = params.vertex_count as usize;
-        match self.relax_job(
-            params,
-            ring_offsets,
-            ring,
-            fan,
-            &self.upload("surface", surface),
-            &self.upload("sphere", sphere),
-            density,
-            normals,
-        ) {
-            Ok(job) => *out = self.execute(&job, n),
+        match self
+            .relax_job(
+                params,
+                ring_offsets,
+                ring,
+                fan,
+                &self.upload("surface", surface),
+                &self.upload("sphere", sphere),
+                density,
+                normals,
+            )
+            .and_then(|job| self.execute(&job, n))
+        {
+            Ok(v) => *out = v,
             Err(why) => {
                 self.fallback(why);
                 kernels::relax(
@@ -778,8 +798,11 @@ impl Kernels for GpuKernels {
 
     fn density(&self, ring_offsets: &[u32], ring: &[u32], surface: &[Vec4], out: &mut Vec<f32>) {
         let n = ring_offsets.len().saturating_sub(1);
-        match self.density_job(ring_offsets, ring, &self.upload("surface", surface)) {
-            Ok(job) => *out = self.execute(&job, n),
+        match self
+            .density_job(ring_offsets, ring, &self.upload("surface", surface))
+            .and_then(|job| self.execute(&job, n))
+        {
+            Ok(v) => *out = v,
             Err(why) => {
                 self.fallback(why);
                 kernels::density(ring_offsets, ring, surface, out)
@@ -793,8 +816,9 @@ impl Kernels for GpuKernels {
         sphere: &MeshBvh,
         surface: &[Vec4],
     ) -> Vec<SurfacePoint> {
-        match self.sphere_eval_job(queries, sphere, surface) {
-            Ok(Some(job)) => self.execute(&job, queries.len()),
+        let run = |job: Option<Job>| job.map(|j| self.execute(&j, queries.len())).transpose();
+        match self.sphere_eval_job(queries, sphere, surface).and_then(run) {
+            Ok(Some(v)) => v,
             Ok(None) => kernels::sphere_eval(queries, sphere, surface),
             Err(why) => {
                 self.fallback(why);
@@ -804,8 +828,9 @@ impl Kernels for GpuKernels {
     }
 
     fn project(&self, rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint> {
-        match self.project_job(rays, mesh) {
-            Ok(Some(job)) => self.execute(&job, rays.len()),
+        let run = |job: Option<Job>| job.map(|j| self.execute(&j, rays.len())).transpose();
+        match self.project_job(rays, mesh).and_then(run) {
+            Ok(Some(v)) => v,
             Ok(None) => kernels::project(rays, mesh),
             Err(why) => {
                 self.fallback(why);

@@ -3,7 +3,11 @@
 //! Each stage has one file here holding its GPU data layouts (`#[repr(C)]` Pod structs that
 //! mirror the WGSL structs), and its CPU reference: a per-invocation function that reads like
 //! the shader body, run over all invocation ids in parallel. The CPU backend runs exactly these
-//! references; a GPU backend dispatches the kernel of the same name over the same buffers.
+//! references; the GPU backend ([`crate::gpu`]) dispatches the WGSL kernel of the same name
+//! (`shaders/<stage>.wgsl`) over the same buffers, and its dispatch code closes each file.
+//! Arithmetic is written in the shader's operation order (glam's scalar `Vec3` matches the
+//! WGSL helpers `dot3`, `cross3`, `normalize3`; sums left to right, since lavapipe's compiler
+//! rewrites `a + (b ± c)`), so that on lavapipe both give the same bits (`tests/gpu.rs`).
 //!
 //! - [`relax`]: density-weighted umbrella relaxation, paper eq. (1), Jacobi style;
 //! - [`sphere_eval`]: F(q') for points q' on the sphere, by a ray from the centre into M';

@@ -89,7 +89,7 @@ pub fn project(rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint> {
 
 // ---- GPU dispatch (shaders/project.wgsl) -----------------------------------------------------
 
-use crate::gpu::{Chunk, Dispatch, GpuKernels, GpuLimit, Job};
+use crate::gpu::{Chunk, Dispatch, GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record `project` over `rays` (uploaded now; the BVH is uploaded once and cached).
@@ -98,7 +98,7 @@ impl GpuKernels {
         &self,
         rays: &[ProjectRay],
         mesh: &MeshBvh,
-    ) -> Result<Option<Job>, GpuLimit> {
+    ) -> Result<Option<Job>, GpuFailure> {
         if rays.is_empty() || mesh.nodes.is_empty() {
             return Ok(None);
         }

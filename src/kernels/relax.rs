@@ -158,7 +158,7 @@ pub fn density(ring_offsets: &[u32], ring: &[u32], surface: &[Vec4], out: &mut V
 
 // ---- GPU dispatch (shaders/relax.wgsl) -------------------------------------------------------
 
-use crate::gpu::{Array, Chunk, Dispatch, GpuKernels, GpuLimit, Job};
+use crate::gpu::{Array, Chunk, Dispatch, GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record one `relax` step on the GPU: the buffers in binding order, `surface` and
@@ -175,7 +175,7 @@ impl GpuKernels {
         sphere: &Array,
         density: &[f32],
         normals: &[Vec4],
-    ) -> Result<Job, GpuLimit> {
+    ) -> Result<Job, GpuFailure> {
         let out = self.output::<Vec4>("relax out", params.vertex_count as usize);
         self.relax_job_into(
             params,
@@ -202,7 +202,7 @@ impl GpuKernels {
         density: &Array,
         normals: &[Vec4],
         out: Array,
-    ) -> Result<Job, GpuLimit> {
+    ) -> Result<Job, GpuFailure> {
         let n = params.vertex_count as usize;
         for (what, a) in [
             ("surface", surface),
@@ -284,7 +284,7 @@ impl GpuKernels {
         density: &[f32],
         normals: &[Vec4],
         steps: u32,
-    ) -> Result<Vec<Vec4>, GpuLimit> {
+    ) -> Result<Vec<Vec4>, GpuFailure> {
         let jobs = self.relax_ping_pong(
             params,
             ring_offsets,
@@ -305,11 +305,11 @@ impl GpuKernels {
                     sphere
                 },
             );
-            return Ok(self.read(&fixed, params.vertex_count as usize));
+            return self.read(&fixed, params.vertex_count as usize);
         } else {
             &jobs[(steps as usize - 1) % 2].output
         };
-        Ok(self.run_and_read(&order, last, params.vertex_count as usize))
+        self.run_and_read(&order, last, params.vertex_count as usize)
     }
 
     /// The two jobs of a ping-pong relaxation: `[A → B, B → A]`, where A holds the moving
@@ -325,7 +325,7 @@ impl GpuKernels {
         sphere: &[Vec4],
         density: &[f32],
         normals: &[Vec4],
-    ) -> Result<[Job; 2], GpuLimit> {
+    ) -> Result<[Job; 2], GpuFailure> {
         let n = params.vertex_count as usize;
         let surface_mode = params.mode == MODE_SURFACE;
         let moving = if surface_mode { surface } else { sphere };
@@ -360,7 +360,7 @@ impl GpuKernels {
         ring_offsets: &[u32],
         ring: &[u32],
         surface: &Array,
-    ) -> Result<Job, GpuLimit> {
+    ) -> Result<Job, GpuFailure> {
         let n = ring_offsets.len().saturating_sub(1);
         self.check_whole("surface", surface.bytes as usize)?;
         let plan = self.plan(n, &[4, 4], Some((ring_offsets, &[4])))?;

@@ -101,7 +101,7 @@ pub fn sphere_eval(queries: &[Vec4], sphere: &MeshBvh, surface: &[Vec4]) -> Vec<
 
 // ---- GPU dispatch (shaders/sphere_eval.wgsl) -------------------------------------------------
 
-use crate::gpu::{Chunk, Dispatch, GpuKernels, GpuLimit, Job};
+use crate::gpu::{Chunk, Dispatch, GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record `sphere_eval` over `queries` (uploaded now; the BVH and `surface` are uploaded
@@ -111,7 +111,7 @@ impl GpuKernels {
         queries: &[Vec4],
         sphere: &MeshBvh,
         surface: &[Vec4],
-    ) -> Result<Option<Job>, GpuLimit> {
+    ) -> Result<Option<Job>, GpuFailure> {
         if queries.is_empty() || sphere.nodes.is_empty() {
             return Ok(None);
         }
