@@ -22,10 +22,17 @@ struct Chunk {
     first: u32,
     count: u32,
     slot_base: u32,
-    pad: u32,
+    zero: u32,
 }
 
 const NO_FACE: u32 = 0xffffffffu;
+
+// `x`, unchanged (chunk.zero is 0), but opaque to the shader compiler: lavapipe's compiler
+// applies algebraic rewrites that change rounding (it factors u + v = a·inv + b·inv into
+// (a + b)·inv), and cannot see through an XOR with a value it does not know.
+fn opaque(x: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(x) ^ chunk.zero);
+}
 
 fn dot3(a: vec3<f32>, b: vec3<f32>) -> f32 {
     return a.x * b.x + a.y * b.y + a.z * b.z;

@@ -15,7 +15,6 @@ struct ProjectRay {
 
 // 1e-5 as f32, bit for bit `project::EDGE_EPS`.
 const EDGE_EPS: f32 = 0x1.4f8b58p-17f;
-
 var<private> ray_origin: vec3<f32>;
 var<private> ray_dir: vec3<f32>;
 var<private> ray_tmax: f32;
@@ -37,7 +36,7 @@ fn visit(face: u32) {
     if (det < 0.0
         && u >= -EDGE_EPS
         && v >= -EDGE_EPS
-        && u + v <= 1.0 + EDGE_EPS
+        && opaque(u) + opaque(v) <= 1.0 + EDGE_EPS
         && abs(t) <= ray_tmax
         && (abs(t) < abs(best_t) || (abs(t) == abs(best_t) && face < best_face))) {
         best_t = t;

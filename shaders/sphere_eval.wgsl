@@ -20,8 +20,9 @@ fn visit(face: u32) {
     let c = triangle_corner(face, 2u);
     let r = intersect_triangle(vec3<f32>(0.0), ray_dir, a, b, c);
     let t = r.x;
-    let u = r.y;
-    let v = r.z;
+    // Opaque: 1 - u - v must round as on the CPU (see common.wgsl).
+    let u = opaque(r.y);
+    let v = opaque(r.z);
     let det = r.w;
     // det = -d·n: the ray leaves the centre and meets M' from inside (outward normal).
     if (det < 0.0 && t > 0.0) {

@@ -327,6 +327,20 @@ fn project_rays(m: &TriMesh, seed: u64) -> Vec<ProjectRay> {
             }
         })
         .collect();
+    // Rays through points just outside or inside an edge of a face, at the edge slack
+    // (u + v = 1 + k·EDGE_EPS, k near 1): where a compiler's re-association would show.
+    for f in 0..m.faces.len().min(20_000) {
+        let [a, b, c] = m.corners(f);
+        let n = (b - a).cross(c - a).normalize();
+        let k = 1.0 + 1e-5 * (0.8 + 0.4 * rng.next());
+        let u = rng.next() * k;
+        let p = a * (1.0 - k) + b * u + c * (k - u);
+        let o = p - n * 1e-3 * d;
+        rays.push(ProjectRay {
+            origin: [o.x as f32, o.y as f32, o.z as f32, (2e-3 * d) as f32],
+            dir: to4(n),
+        });
+    }
     for _ in 0..m.positions.len() {
         let o = lo + (hi - lo) * DVec3::new(rng.next(), rng.next(), rng.next());
         rays.push(ProjectRay {
@@ -510,4 +524,49 @@ fn backend_selection() {
             s.message
         ),
     }
+}
+
+/// `--backend` on the command line: the report names the backend and the adapter; a wrong
+/// value is refused with the choices.
+#[test]
+fn cli_backend_option_reaches_the_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let exe = env!("CARGO_BIN_EXE_shrinkwrap");
+    let mut kinds = vec!["cpu"];
+    if gpu().is_some() {
+        kinds.push("gpu");
+    }
+    for kind in kinds {
+        let out = dir.path().join(kind);
+        let run = std::process::Command::new(exe)
+            .args(["demo", "--levels", "1", "--backend", kind, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "{kind}: {stderr}");
+        assert!(stderr.contains(&format!("backend: {kind}")), "{stderr}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        assert_eq!(report["backend"]["kind"], kind);
+        assert_eq!(report["backend"]["adapter"].is_string(), kind == "gpu");
+        assert!(
+            report["summary"]["backend"]
+                .as_str()
+                .unwrap()
+                .starts_with(kind)
+        );
+    }
+    let run = std::process::Command::new(exe)
+        .args(["demo", "--backend", "quantum", "--out"])
+        .arg(dir.path().join("x"))
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains("cpu") && stderr.contains("gpu") && stderr.contains("auto"),
+        "{stderr}"
+    );
 }

@@ -93,3 +93,44 @@ fn wgsl_structs_have_the_rust_sizes() {
         );
     }
 }
+
+fn wgsl_f32(module: &naga::Module, name: &str) -> f32 {
+    let (_, c) = module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("const {name} not declared"));
+    match module.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::F32(x)) => x,
+        ref e => panic!("const {name} is {e:?}, not an f32 literal"),
+    }
+}
+
+/// The float constants of the shaders are, bit for bit, the Rust constants and literals of
+/// the CPU references (WGSL holds them as hex floats, so no decimal rounding can differ).
+#[test]
+fn wgsl_constants_are_the_rust_constants() {
+    let (relax, _) = parse_and_validate(Stage::Relax);
+    let (sphere, _) = parse_and_validate(Stage::SphereEval);
+    let (project, _) = parse_and_validate(Stage::Project);
+    let cases = [
+        // relax.rs: `0.866_025_4 * e.length()`
+        (wgsl_f32(&relax, "HALF_SQRT3"), 0.866_025_4f32),
+        // bvh.rs, `safe_inverse`: 1e-30 and 1e30
+        (wgsl_f32(&sphere, "TINY"), 1e-30f32),
+        (wgsl_f32(&sphere, "HUGE"), 1e30f32),
+        (wgsl_f32(&project, "TINY"), 1e-30f32),
+        (wgsl_f32(&project, "HUGE"), 1e30f32),
+        (
+            wgsl_f32(&project, "EDGE_EPS"),
+            shrinkwrap::kernels::project::EDGE_EPS,
+        ),
+    ];
+    for (wgsl, rust) in cases {
+        assert_eq!(
+            wgsl.to_bits(),
+            rust.to_bits(),
+            "WGSL {wgsl:e} vs Rust {rust:e}"
+        );
+    }
+}

@@ -39,7 +39,9 @@ pub struct Chunk {
     pub count: u32,
     /// First CSR slot of the bound ring/fan windows (relax, density).
     pub slot_base: u32,
-    pub pad: u32,
+    /// Always 0: the shaders XOR float bits with it to keep the compiler from re-associating
+    /// (`opaque` in common.wgsl).
+    pub zero: u32,
 }
 
 /// Threads per workgroup of every kernel (`@workgroup_size(64)`).

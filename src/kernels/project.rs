@@ -116,7 +116,7 @@ impl GpuKernels {
                         first: c.first,
                         count: c.count,
                         slot_base: 0,
-                        pad: 0,
+                        zero: 0,
                     },
                 );
                 let (first, count) = (c.first as u64, c.count as u64);

@@ -230,7 +230,7 @@ impl GpuKernels {
                         first: c.first,
                         count: c.count,
                         slot_base: c.slot_base,
-                        pad: 0,
+                        zero: 0,
                     },
                 );
                 let (first, count) = (c.first as u64, c.count as u64);
@@ -379,7 +379,7 @@ impl GpuKernels {
                         first: c.first,
                         count: c.count,
                         slot_base: c.slot_base,
-                        pad: 0,
+                        zero: 0,
                     },
                 );
                 let (first, count) = (c.first as u64, c.count as u64);
