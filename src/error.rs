@@ -83,6 +83,12 @@ pub enum Error {
     Parameterization(String),
     #[error("invalid option: {0}")]
     InvalidOption(String),
+    #[error(
+        "no {wanted} adapter found (adapters seen: {found}); install a Vulkan driver (without a GPU: apt-get install mesa-vulkan-drivers libvulkan1 for lavapipe) or use --backend cpu"
+    )]
+    NoGpuAdapter { wanted: &'static str, found: String },
+    #[error("cannot open a device on GPU adapter {adapter}: {message}; use --backend cpu")]
+    GpuDevice { adapter: String, message: String },
     #[error("{stage} failed: {message}")]
     Pipeline {
         stage: &'static str,
@@ -90,10 +96,6 @@ pub enum Error {
     },
 
     // ---- rendering ---------------------------------------------------------------------------
-    #[error(
-        "no GPU adapter found ({backends}); install a Vulkan driver (Mesa's lavapipe runs anywhere: apt-get install mesa-vulkan-drivers libvulkan1) or choose a backend with WGPU_BACKEND"
-    )]
-    NoAdapter { backends: String },
     #[error("rendering failed on {adapter}: {message}")]
     Render { adapter: String, message: String },
     #[error("{path}: {message}")]
@@ -125,7 +127,8 @@ impl Error {
             Error::Parameterization(_) => "parameterization",
             Error::InvalidOption(_) => "invalid_option",
             Error::Pipeline { .. } => "pipeline",
-            Error::NoAdapter { .. } => "no_adapter",
+            Error::NoGpuAdapter { .. } => "no_gpu_adapter",
+            Error::GpuDevice { .. } => "gpu_device",
             Error::Render { .. } => "render",
             Error::NotAHierarchy { .. } => "not_a_hierarchy",
             Error::Stream(_) => "stream",

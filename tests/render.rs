@@ -14,7 +14,7 @@ use std::process::Command;
 fn renderer() -> Option<Renderer> {
     match Renderer::new() {
         Ok(r) => Some(r),
-        Err(e @ shrinkwrap::Error::NoAdapter { .. }) => {
+        Err(e @ shrinkwrap::Error::NoGpuAdapter { .. }) => {
             if std::env::var("CI").as_deref() == Ok("true") {
                 panic!("CI=true but {e}");
             }

@@ -1,7 +1,8 @@
 //! The render pass of shaders/render.wgsl: a non-indexed triangle list into a 4× multisampled
 //! sRGB target with a depth buffer, resolved and read back.
 //!
-//! [`Renderer::new`] finds an adapter itself (a typed [`Error::NoAdapter`] when there is none);
+//! [`Renderer::new`] finds an adapter through [`crate::gpu::request_device`] (a typed
+//! [`Error::NoGpuAdapter`] when there is none);
 //! [`Renderer::with_device`] takes a device from the caller, so tests and other tools pass in
 //! their own.
 
@@ -25,29 +26,12 @@ pub struct Renderer {
 }
 
 impl Renderer {
-    /// Find an adapter (`WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and `WGPU_POWER_PREF` are honoured)
-    /// and build the pipeline on it.
+    /// Find an adapter (a hardware GPU first, else a software one such as lavapipe; as for
+    /// `--backend gpu`) and build the pipeline on it.
     pub fn new() -> Result<Self> {
-        let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
-        let backends = desc.backends;
-        let instance = wgpu::Instance::new(desc);
-        let adapter = pollster::block_on(wgpu::util::initialize_adapter_from_env_or_default(
-            &instance, None,
-        ))
-        .map_err(|e| Error::NoAdapter {
-            backends: format!("backends {backends:?}: {e}"),
-        })?;
-        let info = adapter.get_info();
+        let (device, queue, info) =
+            crate::gpu::request_device(crate::gpu::AdapterPolicy::AllowSoftware)?;
         let name = format!("{} ({:?})", info.name, info.backend);
-        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-            label: Some("shrinkwrap render"),
-            required_limits: adapter.limits(),
-            ..Default::default()
-        }))
-        .map_err(|e| Error::Render {
-            adapter: name.clone(),
-            message: format!("cannot open the device: {e}"),
-        })?;
         Ok(Self::with_device(device, queue, name))
     }
 
