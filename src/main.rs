@@ -208,6 +208,12 @@ struct BackendReport {
 }
 
 fn main() {
+    // Mesa's device-select layer prints "XDG_RUNTIME_DIR is invalid" on headless machines
+    // whenever an adapter is enumerated; it selects nothing we use.
+    if std::env::var_os("NODEVICE_SELECT").is_none() {
+        // SAFETY: first thing in main, before any other thread exists.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
     let cli = Cli::parse();
     if let Err(e) = run(cli) {
         eprintln!("error: {}", error_message(&e));
