@@ -85,6 +85,13 @@ pub struct WrapOptions {
     pub repair_tether: f32,
     /// Fraction of consistent edge projections needed to move to the surface. Default 0.95.
     pub switch_fraction: f64,
+    /// Apply the coverage bound (`fidelity`) and the fold and orientation checks to the
+    /// sphere-domain levels too (moves applied one colour class at a time). Protrusions are
+    /// lost at the coarse sphere levels otherwise, where no later level can win them back.
+    /// Measured at level 5, off → on: Hausdorff knight 1.75% → 0.94%, horse 1.22% → 0.99%,
+    /// armadillo 1.51% → 1.28%, scorpion 0.80% → 0.72%; patch-area CV knight 0.40 → 0.27,
+    /// scorpion 0.56 → 0.39; spot's 1st-percentile angle 19.5° → 20.3°. Default true.
+    pub sphere_fidelity: bool,
     /// Keep the vertices of S0 where the base stage put them (its equal-area layout), on
     /// every level. Lowers the patch-area spread (level 5: knight 0.45 → 0.29, hammer 0.51 →
     /// 0.39, scorpion 0.63 → 0.41) but costs angles where the base layout is poor (hammer:
@@ -115,6 +122,7 @@ impl Default for WrapOptions {
             repair_tether: 0.0,
             switch_fraction: 0.95,
             pin_base: false,
+            sphere_fidelity: true,
             fidelity: 0.003,
         }
     }
@@ -378,6 +386,7 @@ fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
                 "switch" => o.switch_fraction = x,
                 "fidelity" => o.fidelity = x as f32,
                 "pin" => o.pin_base = x > 0.0,
+                "sphere_fidelity" => o.sphere_fidelity = x > 0.0,
                 _ => {}
             }
         }
@@ -460,7 +469,13 @@ pub fn wrap(
         }
         let relax_fallbacks = match domain {
             Domain::Sphere => {
-                let r = relax_sphere(kernels, surfaces, &mut level, opts.sphere_steps);
+                let r = relax_sphere(
+                    kernels,
+                    surfaces,
+                    &mut level,
+                    opts.sphere_steps,
+                    if opts.sphere_fidelity { opts.fidelity } else { 0.0 },
+                );
                 optimize_sphere(
                     kernels,
                     surfaces,
@@ -648,9 +663,17 @@ fn relax_sphere(
     surfaces: &Surfaces,
     level: &mut Level,
     steps: u32,
+    fidelity: f32,
 ) -> usize {
     let mut density = Vec::new();
     let mut rejected = 0;
+    let tau = fidelity * surfaces.diagonal;
+    let mut owner = if fidelity > 0.0 {
+        locate(surfaces, level)
+    } else {
+        Vec::new()
+    };
+    let mut err = owner_errors(surfaces, level, &owner);
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         let positions = level.positions();
@@ -661,6 +684,24 @@ fn relax_sphere(
             &mut density,
         );
         let (moved, evaluated) = sphere_step(kernels, surfaces, level, &positions, &density, alpha);
+        if fidelity > 0.0 {
+            // Under the coverage bound: one colour class at a time, with the checks.
+            let mut pending: Vec<bool> = (0..level.points.len())
+                .map(|v| v >= level.pinned && evaluated[v].hit == 1)
+                .collect();
+            let asked = pending.iter().filter(|&&p| p).count();
+            apply_in_classes(
+                surfaces,
+                level,
+                &evaluated,
+                &mut pending,
+                &mut owner,
+                &mut err,
+                tau,
+            );
+            rejected += level.points.len() - asked + pending.iter().filter(|&&p| p).count();
+            continue;
+        }
         for v in level.pinned..level.points.len() {
             if evaluated[v].hit == 0 {
                 rejected += 1;
@@ -789,44 +830,61 @@ fn relax_surface(
                     candidate[v] = again[i];
                 }
             }
-            for class in &level.classes {
-                let points = &level.points;
-                let pre = &level.pre;
-                let owned = (!owner.is_empty()).then(|| by_face(&owner, level.faces.len()));
-                let ok: Vec<Option<Reassigned>> = class
-                    .par_iter()
-                    .map(|&v| {
-                        let v = v as usize;
-                        if !pending[v]
-                            || !move_keeps_fan(surfaces, level, v, &candidate[v], points, pre)
-                        {
-                            return None;
-                        }
-                        match &owned {
-                            Some(owned) => {
-                                coverage_move(surfaces, level, v, &candidate[v], owned, &err, tau)
-                            }
-                            None => Some(Vec::new()),
-                        }
-                    })
-                    .collect();
-                for (i, &v) in class.iter().enumerate() {
-                    if let Some(reassigned) = &ok[i] {
-                        let v = v as usize;
-                        level.points[v] = candidate[v];
-                        level.pre[v] = surfaces.pre_image(&candidate[v]);
-                        pending[v] = false;
-                        for &(m, f, e) in reassigned {
-                            owner[m as usize] = f;
-                            err[m as usize] = e;
-                        }
-                    }
-                }
-            }
+            apply_in_classes(surfaces, level, &candidate, &mut pending, &mut owner, &mut err, tau);
         }
         fell_back += pending.iter().filter(|&&p| p).count();
     }
     fell_back
+}
+
+/// Apply the moves to `candidate` of the vertices still `pending`, one colour class at a time
+/// (no two neighbours move together, so each face changes by at most one corner and the checks
+/// are exact): a move is taken when every face around the vertex keeps facing the way M does
+/// and stays positive on the sphere, and (with `owner` non-empty) it passes the coverage
+/// bound `tau`. Taken moves clear `pending` and update `owner` and `err`.
+fn apply_in_classes(
+    surfaces: &Surfaces,
+    level: &mut Level,
+    candidate: &[SurfacePoint],
+    pending: &mut [bool],
+    owner: &mut [u32],
+    err: &mut [f32],
+    tau: f32,
+) {
+    for class in &level.classes {
+        let points = &level.points;
+        let pre = &level.pre;
+        let owned = (!owner.is_empty()).then(|| by_face(&owner, level.faces.len()));
+        let ok: Vec<Option<Reassigned>> = class
+            .par_iter()
+            .map(|&v| {
+                let v = v as usize;
+                if !pending[v]
+                    || !move_keeps_fan(surfaces, level, v, &candidate[v], points, pre)
+                {
+                    return None;
+                }
+                match &owned {
+                    Some(owned) => {
+                        coverage_move(surfaces, level, v, &candidate[v], owned, &err, tau)
+                    }
+                    None => Some(Vec::new()),
+                }
+            })
+            .collect();
+        for (i, &v) in class.iter().enumerate() {
+            if let Some(reassigned) = &ok[i] {
+                let v = v as usize;
+                level.points[v] = candidate[v];
+                level.pre[v] = surfaces.pre_image(&candidate[v]);
+                pending[v] = false;
+                for &(m, f, e) in reassigned {
+                    owner[m as usize] = f;
+                    err[m as usize] = e;
+                }
+            }
+        }
+    }
 }
 
 /// Vertices of M given to another face of S by a move: (vertex, face, distance to it).
