@@ -474,7 +474,11 @@ pub fn wrap(
                     surfaces,
                     &mut level,
                     opts.sphere_steps,
-                    if opts.sphere_fidelity { opts.fidelity } else { 0.0 },
+                    if opts.sphere_fidelity {
+                        opts.fidelity
+                    } else {
+                        0.0
+                    },
                 );
                 optimize_sphere(
                     kernels,
@@ -830,7 +834,15 @@ fn relax_surface(
                     candidate[v] = again[i];
                 }
             }
-            apply_in_classes(surfaces, level, &candidate, &mut pending, &mut owner, &mut err, tau);
+            apply_in_classes(
+                surfaces,
+                level,
+                &candidate,
+                &mut pending,
+                &mut owner,
+                &mut err,
+                tau,
+            );
         }
         fell_back += pending.iter().filter(|&&p| p).count();
     }
@@ -859,9 +871,7 @@ fn apply_in_classes(
             .par_iter()
             .map(|&v| {
                 let v = v as usize;
-                if !pending[v]
-                    || !move_keeps_fan(surfaces, level, v, &candidate[v], points, pre)
-                {
+                if !pending[v] || !move_keeps_fan(surfaces, level, v, &candidate[v], points, pre) {
                     return None;
                 }
                 match &owned {
