@@ -180,8 +180,6 @@ pub struct Surfaces {
     pub normals: Vec<Vec4>,
     /// Face adjacency of M (for `walk`).
     pub adjacency: Vec<[u32; 4]>,
-    /// Each vertex of M as a point on M (one of its faces, at that corner).
-    pub vertex_points: Vec<SurfacePoint>,
     /// Length of M's bounding-box diagonal.
     pub diagonal: f32,
 }
@@ -207,27 +205,12 @@ impl Surfaces {
             .map(|n| [n.x as f32, n.y as f32, n.z as f32, 0.0])
             .collect();
         let adjacency = walk::adjacency(&surface_bvh.faces);
-        let mut vertex_points = vec![SurfacePoint::default(); surface.len()];
-        for (f, t) in mesh.faces.iter().enumerate() {
-            for (k, &v) in t.iter().enumerate() {
-                let uv = [(k == 1) as u32 as f32, (k == 2) as u32 as f32];
-                let p = surface[v as usize];
-                vertex_points[v as usize] = SurfacePoint {
-                    pos: [p[0], p[1], p[2]],
-                    face: f as u32,
-                    uv,
-                    t: 0.0,
-                    hit: 1,
-                };
-            }
-        }
         let (lo, hi) = surface.iter().fold(
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
             |(lo, hi), p| (lo.min(v3(*p)), hi.max(v3(*p))),
         );
         Self {
             diagonal: (hi - lo).length(),
-            vertex_points,
             surface,
             surface_bvh,
             sphere_bvh,
@@ -673,7 +656,7 @@ fn relax_sphere(
     let mut rejected = 0;
     let tau = fidelity * surfaces.diagonal;
     let mut owner = if fidelity > 0.0 {
-        locate(surfaces, level)
+        locate(kernels, surfaces, level)
     } else {
         Vec::new()
     };
@@ -739,7 +722,7 @@ fn relax_surface(
     let leash = opts.surface_leash;
     let tau = opts.fidelity * surfaces.diagonal;
     let mut owner = if opts.fidelity > 0.0 {
-        locate(surfaces, level)
+        locate(kernels, surfaces, level)
     } else {
         Vec::new()
     };
@@ -866,7 +849,7 @@ fn apply_in_classes(
     for class in &level.classes {
         let points = &level.points;
         let pre = &level.pre;
-        let owned = (!owner.is_empty()).then(|| by_face(&owner, level.faces.len()));
+        let owned = (!owner.is_empty()).then(|| by_face(owner, level.faces.len()));
         let ok: Vec<Option<Reassigned>> = class
             .par_iter()
             .map(|&v| {
@@ -876,7 +859,7 @@ fn apply_in_classes(
                 }
                 match &owned {
                     Some(owned) => {
-                        coverage_move(surfaces, level, v, &candidate[v], owned, &err, tau)
+                        coverage_move(surfaces, level, v, &candidate[v], owned, err, tau)
                     }
                     None => Some(Vec::new()),
                 }
@@ -902,10 +885,11 @@ type Reassigned = Vec<(u32, u32, f32)>;
 
 /// For each vertex of M, the face of S whose sphere pre-image holds the vertex's own
 /// (`NO_FACE` where none was found).
-fn locate(surfaces: &Surfaces, level: &Level) -> Vec<u32> {
+fn locate(kernels: &dyn Kernels, surfaces: &Surfaces, level: &Level) -> Vec<u32> {
     let bvh = MeshBvh::new(level.pre.clone(), &level.faces);
     let positions = level.positions();
-    crate::kernels::sphere_eval(&surfaces.sphere_bvh.vertices, &bvh, &positions)
+    kernels
+        .sphere_eval(&surfaces.sphere_bvh.vertices, &bvh, &positions)
         .iter()
         .map(|h| {
             if h.hit == 1 {
@@ -938,7 +922,8 @@ fn owner_errors(surfaces: &Surfaces, level: &Level, owner: &[u32]) -> Vec<f32> {
 }
 
 /// Euclidean distance from `p` to the triangle (a, b, c) (Ericson, Real-Time Collision
-/// Detection, 5.1.5).
+/// Detection, 5.1.5): the f32, distance-only form of `metrics::closest_point_on_triangle`,
+/// for the coverage bound's hot loop, which works on the kernels' f32 positions.
 #[inline]
 fn point_triangle_distance(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> f32 {
     let (ab, ac, ap) = (b - a, c - a, p - a);
@@ -1169,7 +1154,7 @@ fn optimize_sphere(
         return 0;
     }
     let mut owner = match fidelity {
-        Some(_) => locate(surfaces, level),
+        Some(_) => locate(kernels, surfaces, level),
         None => Vec::new(),
     };
     let mut err = owner_errors(surfaces, level, &owner);

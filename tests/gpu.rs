@@ -9,6 +9,7 @@
 //! The GPU tests skip with a message when no adapter exists, and fail when `CI=true`.
 
 mod common;
+use common::{Rng, to4};
 
 use glam::DVec3;
 use shrinkwrap::gpu::{self, AdapterPolicy, Backend, GpuKernels, plan_chunks};
@@ -38,29 +39,6 @@ fn gpu() -> Option<GpuKernels> {
         Err(e) => {
             eprintln!("skipping: {e}");
             None
-        }
-    }
-}
-
-fn to4(p: DVec3) -> Vec4 {
-    [p.x as f32, p.y as f32, p.z as f32, 0.0]
-}
-
-/// A small deterministic generator (xorshift64*).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn unit(&mut self) -> DVec3 {
-        loop {
-            let p = DVec3::new(self.next(), self.next(), self.next()) * 2.0 - 1.0;
-            if p.length_squared() > 1e-4 && p.length_squared() <= 1.0 {
-                return p.normalize();
-            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Mesh I/O: round trips, every supported format variant, hostile input, and the real meshes.
 
 mod common;
+use common::Rng;
 
 use glam::DVec3;
 use shrinkwrap::mesh::io::{read_mesh, read_mesh_from_bytes, write_atomically, write_mesh};
@@ -443,25 +444,14 @@ fn ply_errors() {
     assert!(read_mesh_from_bytes(b"ply\nformat \xff\nend_header\n", "ply").is_err());
 }
 
-/// xorshift64*: a tiny deterministic generator for the garbage tests.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-}
-
 #[test]
 fn garbage_never_panics() {
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
     for ext in ["obj", "ply", "off", "stl"] {
         let mut errors = 0;
         for _ in 0..400 {
-            let n = (rng.next() % 600) as usize;
-            let buf: Vec<u8> = (0..n).map(|_| rng.next() as u8).collect();
+            let n = (rng.next_u64() % 600) as usize;
+            let buf: Vec<u8> = (0..n).map(|_| rng.next_u64() as u8).collect();
             if read_mesh_from_bytes(&buf, ext).is_err() {
                 errors += 1;
             }
@@ -502,12 +492,12 @@ fn mutated_valid_files_never_panic() {
     for (ext, f) in &files {
         for _ in 0..300 {
             let mut g = f.clone();
-            for _ in 0..1 + rng.next() % 4 {
-                let i = (rng.next() % g.len() as u64) as usize;
-                g[i] = rng.next() as u8;
+            for _ in 0..1 + rng.next_u64() % 4 {
+                let i = (rng.next_u64() % g.len() as u64) as usize;
+                g[i] = rng.next_u64() as u8;
             }
-            if rng.next().is_multiple_of(3) {
-                g.truncate((rng.next() % g.len() as u64) as usize);
+            if rng.next_u64().is_multiple_of(3) {
+                g.truncate((rng.next_u64() % g.len() as u64) as usize);
             }
             let _ = read_mesh_from_bytes(&g, ext);
         }

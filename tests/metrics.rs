@@ -1,5 +1,8 @@
 //! Tests of the distance and shape metrics.
 
+mod common;
+use common::Rng;
+
 use glam::DVec3;
 use shrinkwrap::TriMesh;
 use shrinkwrap::metrics::{
@@ -9,20 +12,6 @@ use shrinkwrap::metrics::{
 use shrinkwrap::shapes::{demo_shape, demo_shape_with, icosahedron, icosphere};
 use std::path::PathBuf;
 use std::time::Instant;
-
-/// A small deterministic generator (xorshift64*), uniform in [0, 1).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn vec(&mut self) -> DVec3 {
-        DVec3::new(self.next(), self.next(), self.next()) * 2.0 - 1.0
-    }
-}
 
 fn scaled(m: &TriMesh, s: f64) -> TriMesh {
     TriMesh::new(

@@ -577,6 +577,19 @@ impl GpuKernels {
         }
     }
 
+    /// The `Chunk` uniform of one planned dispatch (`slot_base` is 0 for non-CSR kernels).
+    pub(crate) fn chunk_uniform(&self, c: &ChunkPlan) -> wgpu::Buffer {
+        self.uniform(
+            "chunk",
+            &Chunk {
+                first: c.first,
+                count: c.count,
+                slot_base: c.slot_base,
+                zero: 0,
+            },
+        )
+    }
+
     pub(crate) fn uniform<T: Pod>(&self, label: &str, value: &T) -> wgpu::Buffer {
         self.device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {

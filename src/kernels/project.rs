@@ -89,7 +89,7 @@ pub fn project(rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint> {
 
 // ---- GPU dispatch (shaders/project.wgsl) -----------------------------------------------------
 
-use crate::gpu::{Chunk, Dispatch, GpuFailure, GpuKernels, Job};
+use crate::gpu::{Dispatch, GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record `project` over `rays` (uploaded now; the BVH is uploaded once and cached).
@@ -110,15 +110,7 @@ impl GpuKernels {
         let dispatches = plan
             .iter()
             .map(|c| {
-                let chunk = self.uniform(
-                    "chunk",
-                    &Chunk {
-                        first: c.first,
-                        count: c.count,
-                        slot_base: 0,
-                        zero: 0,
-                    },
-                );
+                let chunk = self.chunk_uniform(c);
                 let (first, count) = (c.first as u64, c.count as u64);
                 let bind_group = self.bind_group(
                     pipeline,

@@ -158,7 +158,7 @@ pub fn density(ring_offsets: &[u32], ring: &[u32], surface: &[Vec4], out: &mut V
 
 // ---- GPU dispatch (shaders/relax.wgsl) -------------------------------------------------------
 
-use crate::gpu::{Array, Chunk, Dispatch, GpuFailure, GpuKernels, Job};
+use crate::gpu::{Array, Dispatch, GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record one `relax` step on the GPU: the buffers in binding order, `surface` and
@@ -224,15 +224,7 @@ impl GpuKernels {
         let dispatches = plan
             .iter()
             .map(|c| {
-                let chunk = self.uniform(
-                    "chunk",
-                    &Chunk {
-                        first: c.first,
-                        count: c.count,
-                        slot_base: c.slot_base,
-                        zero: 0,
-                    },
-                );
+                let chunk = self.chunk_uniform(c);
                 let (first, count) = (c.first as u64, c.count as u64);
                 let slots = (c.slot_end - c.slot_base) as u64;
                 let normals_window = if normals.is_empty() {
@@ -373,15 +365,7 @@ impl GpuKernels {
         let dispatches = plan
             .iter()
             .map(|c| {
-                let chunk = self.uniform(
-                    "chunk",
-                    &Chunk {
-                        first: c.first,
-                        count: c.count,
-                        slot_base: c.slot_base,
-                        zero: 0,
-                    },
-                );
+                let chunk = self.chunk_uniform(c);
                 let (first, count) = (c.first as u64, c.count as u64);
                 let slots = (c.slot_end - c.slot_base) as u64;
                 let bind_group = self.bind_group(

@@ -101,7 +101,7 @@ pub fn sphere_eval(queries: &[Vec4], sphere: &MeshBvh, surface: &[Vec4]) -> Vec<
 
 // ---- GPU dispatch (shaders/sphere_eval.wgsl) -------------------------------------------------
 
-use crate::gpu::{Chunk, Dispatch, GpuFailure, GpuKernels, Job};
+use crate::gpu::{Dispatch, GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record `sphere_eval` over `queries` (uploaded now; the BVH and `surface` are uploaded
@@ -124,15 +124,7 @@ impl GpuKernels {
         let dispatches = plan
             .iter()
             .map(|c| {
-                let chunk = self.uniform(
-                    "chunk",
-                    &Chunk {
-                        first: c.first,
-                        count: c.count,
-                        slot_base: 0,
-                        zero: 0,
-                    },
-                );
+                let chunk = self.chunk_uniform(c);
                 let (first, count) = (c.first as u64, c.count as u64);
                 let bind_group = self.bind_group(
                     pipeline,

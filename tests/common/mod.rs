@@ -100,3 +100,38 @@ pub fn closed_and_oriented(faces: &[[u32; 3]]) -> bool {
         .iter()
         .all(|&(a, b)| directed.binary_search(&(b, a)).is_ok())
 }
+
+/// A small deterministic generator (xorshift64*), shared by the tests that need random inputs.
+pub struct Rng(pub u64);
+
+impl Rng {
+    /// The next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [0, 1).
+    pub fn next(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in the cube [-1, 1)^3.
+    pub fn vec(&mut self) -> glam::DVec3 {
+        glam::DVec3::new(self.next(), self.next(), self.next()) * 2.0 - 1.0
+    }
+    /// A random unit vector (uniform on the sphere).
+    pub fn unit(&mut self) -> glam::DVec3 {
+        loop {
+            let p = self.vec();
+            if p.length_squared() > 1e-4 && p.length_squared() <= 1.0 {
+                return p.normalize();
+            }
+        }
+    }
+}
+
+/// A point in the kernels' upload form (xyz, w = 0).
+pub fn to4(p: glam::DVec3) -> shrinkwrap::kernels::Vec4 {
+    [p.x as f32, p.y as f32, p.z as f32, 0.0]
+}
