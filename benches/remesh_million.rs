@@ -112,6 +112,9 @@ fn main() {
         let setup = t.elapsed().as_secs_f64();
         let mut opts = Options::default();
         opts.wrap.levels = levels;
+        // The paper's grown base, as when the figures in BENCHMARKS.md were taken (the base
+        // choice would add probe runs and may pick a larger base).
+        opts.base.strategy = shrinkwrap::base::BaseStrategy::Grow;
         let timed = Timed {
             inner: &*selected.kernels,
             seconds: Mutex::new([0.0; 4]),

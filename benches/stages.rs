@@ -39,6 +39,16 @@ fn stages(c: &mut Criterion) {
         g.bench_function(format!("base_mesh/{name}"), |b| {
             b.iter(|| base::build(&m, &map.points, &base::BaseOptions::default(), &eval))
         });
+        g.bench_function(format!("base_sampled/{name}"), |b| {
+            b.iter(|| {
+                base::build_sampled(
+                    &m,
+                    &map.points,
+                    base::SAMPLED_FACES,
+                    &base::BaseOptions::default(),
+                )
+            })
+        });
         let bm = base::build(&m, &map.points, &base::BaseOptions::default(), &eval);
         let opts = WrapOptions {
             levels: 5,

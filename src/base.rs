@@ -39,7 +39,30 @@ pub struct BaseOptions {
     /// 0.51 → 0.29, scorpion Hausdorff 1.07% → 0.80%; horse is the exception (faces under 5°
     /// 295 → 796). Default 4.
     pub flip_rounds: usize,
+    /// How S0 is chosen ([`BaseStrategy`]). Default [`BaseStrategy::Auto`].
+    pub strategy: BaseStrategy,
 }
+
+/// Which base mesh to build.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BaseStrategy {
+    /// The paper's: grown from the icosahedron by relaxation and splits ([`build`]).
+    Grow,
+    /// Farthest-point samples of M joined on the sphere ([`build_sampled`]); without a
+    /// target, [`SAMPLED_FACES`] faces.
+    Sample,
+    /// Both: the grown base and a sampled one (of the target size if one is given, else of
+    /// the grown one's size but at least [`SAMPLED_FACES`]), each shrink-wrapped to a probe
+    /// level; the better-shaped one is kept unless it is farther from M than the grown one
+    /// (`remesh::choose_base`).
+    #[default]
+    Auto,
+}
+
+/// Face count of a sampled base when no target is given (38 vertices; the paper reports
+/// bases of 20 to 72 faces).
+pub const SAMPLED_FACES: usize = 72;
 
 impl Default for BaseOptions {
     fn default() -> Self {
@@ -49,6 +72,7 @@ impl Default for BaseOptions {
             max_faces: 128,
             min_cover: 0.7,
             flip_rounds: 4,
+            strategy: BaseStrategy::Auto,
         }
     }
 }
@@ -145,7 +169,32 @@ struct Cells<'a> {
     cell: Vec<u32>,
 }
 
-impl Cells<'_> {
+/// Area on M of each face.
+fn face_areas(mesh: &TriMesh) -> Vec<f64> {
+    (0..mesh.faces.len())
+        .into_par_iter()
+        .map(|f| mesh.face_area(f))
+        .collect()
+}
+
+impl<'a> Cells<'a> {
+    /// One sample per face of M (its centroid on the sphere, weighted by its area on M), all
+    /// in cell 0 until assigned.
+    fn new(mesh: &TriMesh, sphere: &[DVec3], weights: &'a [f64]) -> Self {
+        let dirs: Vec<DVec3> = mesh
+            .faces
+            .par_iter()
+            .map(|&[a, b, c]| {
+                (sphere[a as usize] + sphere[b as usize] + sphere[c as usize]).normalize()
+            })
+            .collect();
+        Cells {
+            cell: vec![0; dirs.len()],
+            dirs,
+            weights,
+        }
+    }
+
     fn assign(&mut self, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]]) {
         let dirs = &self.dirs;
         self.cell.par_iter_mut().enumerate().for_each(|(i, c)| {
@@ -180,22 +229,8 @@ pub fn build(
 ) -> BaseMesh {
     let area_m = mesh.area();
     let (mut pts, mut faces) = icosahedron();
-    let weights: Vec<f64> = (0..mesh.faces.len())
-        .into_par_iter()
-        .map(|f| mesh.face_area(f))
-        .collect();
-    let dirs: Vec<DVec3> = mesh
-        .faces
-        .par_iter()
-        .map(|&[a, b, c]| {
-            (sphere[a as usize] + sphere[b as usize] + sphere[c as usize]).normalize()
-        })
-        .collect();
-    let mut cells = Cells {
-        cell: vec![0; dirs.len()],
-        dirs,
-        weights: &weights,
-    };
+    let weights = face_areas(mesh);
+    let mut cells = Cells::new(mesh, sphere, &weights);
     let mut adj = face_adjacency(&faces);
     cells.assign(&pts, &faces, &adj);
     let mut splits = 0;
@@ -474,4 +509,182 @@ fn split_largest(
         done += 1;
     }
     done
+}
+
+/// Farthest-point samples of M in the metric of its edge graph (Dijkstra with edge lengths):
+/// `count` vertex ids, the first the vertex farthest from vertex 0.
+pub fn farthest_points(mesh: &TriMesh, count: usize) -> Vec<u32> {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let n = mesh.positions.len();
+    let topo = Topology::new(n, &mesh.faces);
+    let p = &mesh.positions;
+    // Distances are kept as ordered bits of non-negative f64 so the heap can hold them.
+    let grow = |dist: &mut [f64], src: u32| {
+        let mut heap = BinaryHeap::new();
+        dist[src as usize] = 0.0;
+        heap.push(Reverse((0u64, src)));
+        while let Some(Reverse((d, v))) = heap.pop() {
+            let d = f64::from_bits(d);
+            if d > dist[v as usize] {
+                continue;
+            }
+            for &w in topo.neighbours(v as usize) {
+                let nd = d + (p[w as usize] - p[v as usize]).length();
+                if nd < dist[w as usize] {
+                    dist[w as usize] = nd;
+                    heap.push(Reverse((nd.to_bits(), w)));
+                }
+            }
+        }
+    };
+    let argmax = |dist: &[f64]| {
+        (0..n)
+            .max_by(|&a, &b| dist[a].total_cmp(&dist[b]).then(b.cmp(&a)))
+            .unwrap_or(0) as u32
+    };
+    let mut dist = vec![f64::INFINITY; n];
+    grow(&mut dist, 0);
+    let first = argmax(&dist);
+    let mut samples = vec![first];
+    dist.iter_mut().for_each(|d| *d = f64::INFINITY);
+    grow(&mut dist, first);
+    while samples.len() < count.min(n) {
+        let s = argmax(&dist);
+        if dist[s as usize] <= 0.0 {
+            break;
+        }
+        samples.push(s);
+        grow(&mut dist, s);
+    }
+    samples
+}
+
+/// Convex hull of points on the unit sphere (incremental), faces counter-clockwise seen from
+/// outside. `None` when the hull does not contain the centre strictly (the points lie in a
+/// hemisphere) or a point is not a hull vertex (numerically).
+pub fn sphere_hull(pts: &[DVec3]) -> Option<Vec<[u32; 3]>> {
+    let n = pts.len();
+    if n < 4 {
+        return None;
+    }
+    // A first tetrahedron: point 0, the farthest from it, the farthest from that line, and
+    // the farthest from that plane.
+    let i0 = 0usize;
+    let i1 = (1..n).max_by(|&a, &b| {
+        (pts[a] - pts[i0])
+            .length_squared()
+            .total_cmp(&(pts[b] - pts[i0]).length_squared())
+    })?;
+    let d01 = pts[i1] - pts[i0];
+    let i2 = (1..n).filter(|&k| k != i1).max_by(|&a, &b| {
+        d01.cross(pts[a] - pts[i0])
+            .length_squared()
+            .total_cmp(&d01.cross(pts[b] - pts[i0]).length_squared())
+    })?;
+    let nrm = d01.cross(pts[i2] - pts[i0]);
+    let i3 = (1..n).filter(|&k| k != i1 && k != i2).max_by(|&a, &b| {
+        nrm.dot(pts[a] - pts[i0])
+            .abs()
+            .total_cmp(&nrm.dot(pts[b] - pts[i0]).abs())
+    })?;
+    let vol = |a: usize, b: usize, c: usize, d: usize| {
+        (pts[b] - pts[a])
+            .cross(pts[c] - pts[a])
+            .dot(pts[d] - pts[a])
+    };
+    if vol(i0, i1, i2, i3).abs() < 1e-12 {
+        return None;
+    }
+    let mut faces: Vec<[u32; 3]> = if vol(i0, i1, i2, i3) < 0.0 {
+        // i3 below the plane (i0, i1, i2): that face points away from it.
+        vec![[i0, i1, i2], [i0, i3, i1], [i1, i3, i2], [i2, i3, i0]]
+    } else {
+        vec![[i0, i2, i1], [i0, i1, i3], [i1, i2, i3], [i2, i0, i3]]
+    }
+    .into_iter()
+    .map(|[a, b, c]| [a as u32, b as u32, c as u32])
+    .collect();
+    let sees = |f: &[u32; 3], q: usize| vol(f[0] as usize, f[1] as usize, f[2] as usize, q) > 1e-15;
+    for q in 0..n {
+        if [i0, i1, i2, i3].contains(&q) {
+            continue;
+        }
+        let visible: Vec<bool> = faces.iter().map(|f| sees(f, q)).collect();
+        if !visible.iter().any(|&v| v) {
+            return None;
+        }
+        let mut directed: HashMap<(u32, u32), ()> = HashMap::new();
+        for (f, _) in faces.iter().zip(&visible).filter(|(_, v)| **v) {
+            for k in 0..3 {
+                directed.insert((f[k], f[(k + 1) % 3]), ());
+            }
+        }
+        let mut next: Vec<[u32; 3]> = Vec::with_capacity(faces.len() + 2);
+        for (f, &v) in faces.iter().zip(&visible) {
+            if !v {
+                next.push(*f);
+            }
+        }
+        // Horizon: edges of visible faces whose twin is not on a visible face.
+        let mut horizon: Vec<(u32, u32)> = directed
+            .keys()
+            .filter(|&&(a, b)| !directed.contains_key(&(b, a)))
+            .copied()
+            .collect();
+        horizon.sort_unstable();
+        for (a, b) in horizon {
+            next.push([a, b, q as u32]);
+        }
+        faces = next;
+    }
+    let ok = faces.len() == 2 * n - 4
+        && faces
+            .iter()
+            .all(|f| det(pts[f[0] as usize], pts[f[1] as usize], pts[f[2] as usize]) > 0.0);
+    ok.then_some(faces)
+}
+
+/// Base mesh of `faces` faces from farthest-point samples of M (a departure from the paper's
+/// Sect. 6): its `faces / 2 + 2` vertices are vertices of M spread evenly in M's own metric,
+/// so a long, thin protrusion gets base vertices along its length and at its tip, which
+/// equal-area splitting on the sphere does not give. They are joined by the convex hull of
+/// their sphere points (a spherical Delaunay triangulation, so valid on the sphere), flipped
+/// towards a Delaunay triangulation of their points on M. `None` if the hull is not a valid
+/// triangulation of all the samples (they lie in a hemisphere of the sphere map, or two are
+/// too close to tell apart).
+pub fn build_sampled(
+    mesh: &TriMesh,
+    sphere: &[DVec3],
+    faces: usize,
+    opts: &BaseOptions,
+) -> Option<BaseMesh> {
+    let count = faces / 2 + 2;
+    let samples = farthest_points(mesh, count);
+    if samples.len() < count {
+        return None;
+    }
+    let pts: Vec<DVec3> = samples.iter().map(|&s| sphere[s as usize]).collect();
+    let mut faces = sphere_hull(&pts)?;
+    let on_m: Vec<DVec3> = samples
+        .iter()
+        .map(|&s| mesh.positions[s as usize])
+        .collect();
+    for _ in 0..opts.flip_rounds.max(1) * 4 {
+        if delaunay_flips(&pts, &mut faces, &on_m) == 0 {
+            break;
+        }
+    }
+    let weights = face_areas(mesh);
+    let mut cells = Cells::new(mesh, sphere, &weights);
+    let adj = face_adjacency(&faces);
+    cells.assign(&pts, &faces, &adj);
+    let cv = coefficient_of_variation(&cells.areas(faces.len()));
+    Some(BaseMesh {
+        sphere: pts,
+        faces,
+        cell_area_cv: cv,
+        splits: 0,
+        relax_steps: 0,
+    })
 }

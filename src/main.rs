@@ -5,6 +5,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
+use shrinkwrap::base::BaseStrategy;
 use shrinkwrap::gpu::{self, Backend};
 use shrinkwrap::mesh::io;
 use shrinkwrap::progressive;
@@ -169,6 +170,12 @@ struct Common {
     /// have near equal area, at most 128 faces.
     #[arg(long, value_name = "N")]
     base_faces: Option<usize>,
+    /// How the base mesh is built: `grow` (the paper's: an icosahedron relaxed and split on the
+    /// sphere until its cells have near equal area on M), `sample` (farthest-point samples of
+    /// M joined on the sphere; 72 faces unless --base-faces), `auto` (both, each shrink-wrapped
+    /// to a probe level; the better-shaped is kept unless it is farther from M).
+    #[arg(long, value_enum, default_value_t = BaseArg::Auto)]
+    base: BaseArg,
     /// Write a JSON report (counts, timings, distances, angles, flips).
     #[arg(long, value_name = "FILE.json")]
     report: Option<PathBuf>,
@@ -180,6 +187,23 @@ struct Common {
     /// is one, else the CPU). The choice and the adapter are printed and go into the report.
     #[arg(long, value_enum, default_value_t = BackendArg::Auto)]
     backend: BackendArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BaseArg {
+    Grow,
+    Sample,
+    Auto,
+}
+
+impl From<BaseArg> for BaseStrategy {
+    fn from(b: BaseArg) -> Self {
+        match b {
+            BaseArg::Grow => BaseStrategy::Grow,
+            BaseArg::Sample => BaseStrategy::Sample,
+            BaseArg::Auto => BaseStrategy::Auto,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -676,6 +700,7 @@ fn run_remesh(
     let mut opts = Options::default();
     opts.wrap.levels = common.levels;
     opts.base.target_faces = common.base_faces;
+    opts.base.strategy = common.base.into();
     let bar = Bars::new(!common.quiet && std::io::stderr().is_terminal());
     let progress = |stage: &str, done: usize, total: usize| bar.update(stage, done, total);
     let mut result = shrinkwrap::remesh(mesh, &opts, &*selected.kernels, &progress)?;
@@ -799,8 +824,14 @@ fn print_summary(result: &Remeshed, output: &Path) {
     for n in &s.notes {
         eprintln!("note: {n}");
     }
+    let how = match (s.base_strategy, s.base_candidates.len()) {
+        (BaseStrategy::Grow, 0) => "grown".to_string(),
+        (BaseStrategy::Grow, n) => format!("grown, best of {n} candidates"),
+        (_, 0) => "sampled".to_string(),
+        (_, n) => format!("sampled, best of {n} candidates"),
+    };
     eprintln!(
-        "input {} vertices / {} faces -> base {} faces -> level {}: {} vertices / {} faces ({})",
+        "input {} vertices / {} faces -> base {} faces ({how}) -> level {}: {} vertices / {} faces ({})",
         s.input_vertices,
         s.input_faces,
         s.base_faces,
@@ -828,8 +859,8 @@ fn print_summary(result: &Remeshed, output: &Path) {
     );
     let t = &s.seconds;
     eprintln!(
-        "time: validate {:.2}s, sphere {:.2}s, base {:.2}s, shrink wrap {:.2}s, metrics {:.2}s; backend {}",
-        t.validate, t.parameterize, t.base_mesh, t.shrink_wrap, t.metrics, s.backend
+        "time: validate {:.2}s, sphere {:.2}s, base {:.2}s (choice {:.2}s), shrink wrap {:.2}s, metrics {:.2}s; backend {}",
+        t.validate, t.parameterize, t.base_mesh, t.base_choice, t.shrink_wrap, t.metrics, s.backend
     );
 }
 

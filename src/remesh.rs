@@ -1,13 +1,13 @@
 //! The whole method, stage by stage: validate M, parameterize it over the sphere (Sect. 6),
 //! grow the base mesh (Sect. 6), shrink-wrap level by level (Sect. 4, 7), and measure.
 
-use crate::base::{self, BaseOptions};
+use crate::base::{self, BaseMesh, BaseOptions, BaseStrategy};
 use crate::kernels::Kernels;
 use crate::mesh::validate;
 use crate::metrics::{self, AngleStats, Distances};
 use crate::sphere::{self, Distortion};
 use crate::subdivide::BaseCoord;
-use crate::wrap::{self, Hierarchy, LevelStats, Progress, Surfaces, WrapOptions};
+use crate::wrap::{Hierarchy, LevelStats, Progress, Surfaces, WrapOptions, Wrapping};
 use crate::{Error, Result, TriMesh};
 use serde::Serialize;
 use std::time::Instant;
@@ -29,6 +29,8 @@ pub struct Timings {
     pub validate: f64,
     pub parameterize: f64,
     pub base_mesh: f64,
+    /// Shrink-wrapping the candidate bases to the probe level (`BaseStrategy::Auto`).
+    pub base_choice: f64,
     pub shrink_wrap: f64,
     pub metrics: f64,
 }
@@ -42,6 +44,10 @@ pub struct Summary {
     pub output_faces: usize,
     pub levels: u32,
     pub base_faces: usize,
+    /// How S0 was built: `grow` (the paper's) or `sample`.
+    pub base_strategy: BaseStrategy,
+    /// The candidates measured when the base was chosen (empty when there was one).
+    pub base_candidates: Vec<BaseCandidate>,
     pub base_splits: usize,
     /// Coefficient of variation of the base cells' areas on M, at the end of the base stage.
     pub base_cell_area_cv: f64,
@@ -124,13 +130,24 @@ pub fn remesh(
     let t = Instant::now();
     progress("base mesh", 0, 1);
     let surfaces = Surfaces::new(&mesh, &map.points);
-    let base = base::build(&mesh, &map.points, &opts.base, &|pts| {
+    let candidates = base_candidates(&mesh, &map.points, &opts.base, &|pts| {
         surfaces.evaluate(kernels, pts)
     });
     timings.base_mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let hierarchy = wrap::wrap(kernels, &surfaces, &base, &opts.wrap, progress)?;
+    let (mut wrapping, base, base_strategy, base_candidates) =
+        choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
+    timings.base_choice = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let levels = wrapping.opts.levels;
+    progress("shrink wrap", wrapping.level() as usize, levels as usize);
+    while wrapping.level() < levels {
+        wrapping.advance();
+        progress("shrink wrap", wrapping.level() as usize, levels as usize);
+    }
+    let hierarchy = wrapping.finish();
     timings.shrink_wrap = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
@@ -158,6 +175,8 @@ pub fn remesh(
         output_faces: finest.faces.len(),
         levels: opts.wrap.levels,
         base_faces: base.faces.len(),
+        base_strategy,
+        base_candidates,
         base_splits: base.splits,
         base_cell_area_cv: base.cell_area_cv,
         patch_area_cv,
@@ -176,6 +195,141 @@ pub fn remesh(
         hierarchy,
         summary,
     })
+}
+
+/// One candidate base mesh, as measured at the probe level.
+#[derive(Clone, Debug, Serialize)]
+pub struct BaseCandidate {
+    pub strategy: BaseStrategy,
+    pub base_faces: usize,
+    pub probe_level: u32,
+    /// 1st-percentile minimum angle at the probe level, degrees.
+    pub p1_deg: f64,
+    /// Share of the probe level's faces with an angle under 5°, plus folded edges per face.
+    pub bad_share: f64,
+    /// Two-sided Hausdorff distance at the probe level, relative to M's diagonal (the quick
+    /// vertex estimate, [`metrics::vertex_hausdorff`]).
+    pub hausdorff: f64,
+    /// `p1_deg - 100 * bad_share`: the shape score the choice maximises.
+    pub shape_score: f64,
+    /// Within [`HAUSDORFF_SLACK`] of the grown base's distance (the grown base always is).
+    pub eligible: bool,
+    pub chosen: bool,
+}
+
+/// A candidate base may be at most this factor farther from M (Hausdorff at the probe level)
+/// than the paper's grown base to be chosen.
+pub const HAUSDORFF_SLACK: f64 = 1.1;
+
+/// The probe level for a run to `levels`: one below the finest, at most 4 (the level-5
+/// ranking of the candidates on the test meshes matched the level-4 one, and not always the
+/// level-3 one).
+pub fn probe_level(levels: u32) -> u32 {
+    levels.saturating_sub(1).min(4)
+}
+
+/// The base meshes to consider under `opts.strategy`, grown one first where there is one.
+pub fn base_candidates(
+    mesh: &TriMesh,
+    sphere: &[glam::DVec3],
+    opts: &BaseOptions,
+    eval: &dyn Fn(&[glam::DVec3]) -> Vec<glam::DVec3>,
+) -> Vec<(BaseStrategy, BaseMesh)> {
+    let sampled = |faces: usize| {
+        base::build_sampled(mesh, sphere, faces, opts).map(|b| (BaseStrategy::Sample, b))
+    };
+    match opts.strategy {
+        BaseStrategy::Grow => vec![(BaseStrategy::Grow, base::build(mesh, sphere, opts, eval))],
+        BaseStrategy::Sample => {
+            let faces = opts.target_faces.unwrap_or(base::SAMPLED_FACES);
+            // Fall back to the grown base if the samples do not triangulate.
+            sampled(faces).map(|c| vec![c]).unwrap_or_else(|| {
+                vec![(BaseStrategy::Grow, base::build(mesh, sphere, opts, eval))]
+            })
+        }
+        BaseStrategy::Auto => {
+            let grown = base::build(mesh, sphere, opts, eval);
+            let n = grown.faces.len();
+            let mut out = vec![(BaseStrategy::Grow, grown)];
+            // A sampled base of the grown one's size when that is a given target or at least
+            // SAMPLED_FACES, else of SAMPLED_FACES (on the test meshes a small sampled base
+            // never won: too few vertices to follow the protrusions).
+            out.extend(sampled(match opts.target_faces {
+                Some(t) => t,
+                None => n.max(base::SAMPLED_FACES),
+            }));
+            out
+        }
+    }
+}
+
+/// Shrink-wrap every candidate base to the probe level and keep the best: the highest
+/// `shape_score` among those whose Hausdorff distance is within [`HAUSDORFF_SLACK`] of the
+/// first (grown) candidate's. The winner's loop goes on from where the probe stopped.
+pub fn choose_base<'a>(
+    mesh: &TriMesh,
+    kernels: &'a dyn Kernels,
+    surfaces: &'a Surfaces,
+    candidates: Vec<(BaseStrategy, BaseMesh)>,
+    opts: &WrapOptions,
+    progress: Progress,
+) -> Result<(Wrapping<'a>, BaseMesh, BaseStrategy, Vec<BaseCandidate>)> {
+    let probe = probe_level(opts.levels);
+    if candidates.len() == 1 || probe == 0 {
+        let (strategy, base) = candidates.into_iter().next().expect("one candidate");
+        return Ok((
+            Wrapping::new(kernels, surfaces, &base, opts)?,
+            base,
+            strategy,
+            Vec::new(),
+        ));
+    }
+    let mut measured = Vec::new();
+    let mut runs = Vec::new();
+    let count = candidates.len();
+    let reference = metrics::ClosestPoint::new(mesh);
+    for (i, (strategy, base)) in candidates.into_iter().enumerate() {
+        progress("choosing the base mesh", i, count);
+        let mut w = Wrapping::new(kernels, surfaces, &base, opts)?;
+        while w.level() < probe {
+            w.advance();
+        }
+        let level = w.finest();
+        let angles = metrics::angle_stats(level);
+        let folds = metrics::folded_edges(level, -0.5);
+        let faces = level.faces.len().max(1) as f64;
+        let bad_share = (angles.below_5deg + folds) as f64 / faces;
+        let hausdorff = metrics::vertex_hausdorff(mesh, &reference, level);
+        measured.push(BaseCandidate {
+            strategy,
+            base_faces: base.faces.len(),
+            probe_level: probe,
+            p1_deg: angles.p1_deg,
+            bad_share,
+            hausdorff,
+            shape_score: angles.p1_deg - 100.0 * bad_share,
+            eligible: true,
+            chosen: false,
+        });
+        runs.push((w, base, strategy));
+    }
+    let bound = measured[0].hausdorff * HAUSDORFF_SLACK;
+    for c in measured.iter_mut() {
+        c.eligible = c.hausdorff <= bound;
+    }
+    measured[0].eligible = true;
+    let best = (0..measured.len())
+        .filter(|&i| measured[i].eligible)
+        .max_by(|&a, &b| {
+            measured[a]
+                .shape_score
+                .total_cmp(&measured[b].shape_score)
+                .then(b.cmp(&a))
+        })
+        .unwrap_or(0);
+    measured[best].chosen = true;
+    let (w, base, strategy) = runs.swap_remove(best);
+    Ok((w, base, strategy, measured))
 }
 
 /// Coefficient of variation of the areas of the base patches of a level (faces 4^k·i ..

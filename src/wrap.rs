@@ -385,70 +385,124 @@ pub fn wrap(
     opts: &WrapOptions,
     progress: Progress,
 ) -> Result<Hierarchy> {
-    let opts = &opts_from_env(opts);
-    let t0 = Instant::now();
-    // S0 = F(C).
-    let pre: Vec<Vec4> = base
-        .sphere
-        .iter()
-        .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-        .collect();
-    let points = kernels.sphere_eval(&pre, &surfaces.sphere_bvh, &surfaces.surface);
-    if let Some(i) = points.iter().position(|p| p.hit == 0) {
-        return Err(Error::Pipeline {
-            stage: "base mesh",
-            message: format!("base vertex {i} could not be located on the sphere map"),
-        });
+    let mut w = Wrapping::new(kernels, surfaces, base, opts)?;
+    progress("shrink wrap", 0, w.opts.levels as usize);
+    while w.level() < w.opts.levels {
+        w.advance();
+        progress("shrink wrap", w.level() as usize, w.opts.levels as usize);
     }
-    let mut level = Level::new(base.faces.clone(), points, pre);
-    optimize_sphere(
-        kernels,
-        surfaces,
-        &mut level,
-        opts.sphere_shape_sweeps,
-        None,
-        None,
-        (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
-    );
-    let base_vertices = level.points.len();
-    let mut param = BaseParam::base(level.points.len(), &level.faces);
-    let mut domain = Domain::Sphere;
-    let mut levels = vec![level.mesh()];
-    let mut stats = vec![LevelStats {
-        level: 0,
-        vertices: level.points.len(),
-        faces: level.faces.len(),
-        domain,
-        consistent_fraction: None,
-        split_fallbacks: 0,
-        relax_fallbacks: 0,
-        seconds: t0.elapsed().as_secs_f64(),
-    }];
-    progress("shrink wrap", 0, opts.levels as usize);
-    for k in 1..=opts.levels {
+    Ok(w.finish())
+}
+
+/// The shrink-wrap loop, one level at a time: [`wrap`] runs it to the end; the base-mesh
+/// choice runs several to a probe level and carries on with the best (the loop is
+/// deterministic, so stopping and resuming gives the same hierarchy as one run).
+pub struct Wrapping<'a> {
+    kernels: &'a dyn Kernels,
+    surfaces: &'a Surfaces,
+    /// The options, with any `SHRINKWRAP_WRAP` overrides applied.
+    pub opts: WrapOptions,
+    level: Level,
+    param: BaseParam,
+    domain: Domain,
+    levels: Vec<TriMesh>,
+    stats: Vec<LevelStats>,
+    base_vertices: usize,
+}
+
+impl<'a> Wrapping<'a> {
+    /// S0 = F(C), shape-optimised if asked.
+    pub fn new(
+        kernels: &'a dyn Kernels,
+        surfaces: &'a Surfaces,
+        base: &BaseMesh,
+        opts: &WrapOptions,
+    ) -> Result<Self> {
+        let opts = opts_from_env(opts);
+        let t0 = Instant::now();
+        let pre: Vec<Vec4> = base
+            .sphere
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+            .collect();
+        let points = kernels.sphere_eval(&pre, &surfaces.sphere_bvh, &surfaces.surface);
+        if let Some(i) = points.iter().position(|p| p.hit == 0) {
+            return Err(Error::Pipeline {
+                stage: "base mesh",
+                message: format!("base vertex {i} could not be located on the sphere map"),
+            });
+        }
+        let mut level = Level::new(base.faces.clone(), points, pre);
+        shape_sweeps(kernels, surfaces, &mut level, &opts);
+        let base_vertices = level.points.len();
+        let param = BaseParam::base(level.points.len(), &level.faces);
+        let domain = Domain::Sphere;
+        let levels = vec![level.mesh()];
+        let stats = vec![LevelStats {
+            level: 0,
+            vertices: level.points.len(),
+            faces: level.faces.len(),
+            domain,
+            consistent_fraction: None,
+            split_fallbacks: 0,
+            relax_fallbacks: 0,
+            seconds: t0.elapsed().as_secs_f64(),
+        }];
+        Ok(Self {
+            kernels,
+            surfaces,
+            opts,
+            level,
+            param,
+            domain,
+            levels,
+            stats,
+            base_vertices,
+        })
+    }
+
+    /// The finest level built so far.
+    pub fn level(&self) -> u32 {
+        self.levels.len() as u32 - 1
+    }
+
+    /// The finest level built so far, as a mesh.
+    pub fn finest(&self) -> &TriMesh {
+        self.levels.last().expect("level 0 exists")
+    }
+
+    /// Split and relax one more level (with the final repair on level `opts.levels`).
+    pub fn advance(&mut self) {
+        let (kernels, surfaces, opts) = (self.kernels, self.surfaces, &self.opts);
+        let k = self.level() + 1;
         let t = Instant::now();
+        let level = std::mem::replace(
+            &mut self.level,
+            Level::new(Vec::new(), Vec::new(), Vec::new()),
+        );
         let split = subdivide::split(level.points.len(), &level.faces);
         let (mid, consistent_fraction, split_fallbacks) =
             place_midpoints(kernels, surfaces, &level, &split.edges);
-        if domain == Domain::Sphere && consistent_fraction >= opts.switch_fraction {
-            domain = Domain::Surface;
+        if self.domain == Domain::Sphere && consistent_fraction >= opts.switch_fraction {
+            self.domain = Domain::Surface;
         }
+        let domain = self.domain;
         // In the sphere domain new vertices take F's midpoint; on the surface, P's (with F
         // where P failed).
         let chosen: Vec<SurfacePoint> = match domain {
             Domain::Sphere => mid.iter().map(|m| m.0).collect(),
             Domain::Surface => mid.iter().map(|m| m.1.unwrap_or(m.0)).collect(),
         };
-        param = param.refine(&level.faces, &split);
+        self.param = self.param.refine(&level.faces, &split);
         let mut points = level.points;
         let mut pre = level.pre;
         for p in &chosen {
             pre.push(surfaces.pre_image(p));
         }
         points.extend(chosen);
-        level = Level::new(split.faces, points, pre);
+        let mut level = Level::new(split.faces, points, pre);
         if opts.pin_base {
-            level.pinned = base_vertices;
+            level.pinned = self.base_vertices;
         }
         let relax_fallbacks = match domain {
             Domain::Sphere => {
@@ -463,15 +517,7 @@ pub fn wrap(
                         0.0
                     },
                 );
-                optimize_sphere(
-                    kernels,
-                    surfaces,
-                    &mut level,
-                    opts.sphere_shape_sweeps,
-                    None,
-                    None,
-                    (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
-                );
+                shape_sweeps(kernels, surfaces, &mut level, opts);
                 r
             }
             Domain::Surface => relax_surface(kernels, surfaces, &mut level, opts),
@@ -489,8 +535,8 @@ pub fn wrap(
                 (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
             );
         }
-        levels.push(level.mesh());
-        stats.push(LevelStats {
+        self.levels.push(level.mesh());
+        self.stats.push(LevelStats {
             level: k,
             vertices: level.points.len(),
             faces: level.faces.len(),
@@ -504,13 +550,30 @@ pub fn wrap(
             relax_fallbacks,
             seconds: t.elapsed().as_secs_f64(),
         });
-        progress("shrink wrap", k as usize, opts.levels as usize);
+        self.level = level;
     }
-    Ok(Hierarchy {
-        levels,
-        param,
-        stats,
-    })
+
+    /// The hierarchy built so far.
+    pub fn finish(self) -> Hierarchy {
+        Hierarchy {
+            levels: self.levels,
+            param: self.param,
+            stats: self.stats,
+        }
+    }
+}
+
+/// The optional sphere-domain shape sweeps of a level (`WrapOptions::sphere_shape_sweeps`).
+fn shape_sweeps(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, opts: &WrapOptions) {
+    optimize_sphere(
+        kernels,
+        surfaces,
+        level,
+        opts.sphere_shape_sweeps,
+        None,
+        None,
+        (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
+    );
 }
 
 /// For each edge: F's midpoint, and P's midpoint if it is consistent; with the fraction of

@@ -192,3 +192,65 @@ fn garbage_and_bad_arguments_fail_with_a_message() {
         );
     }
 }
+
+/// `--base` picks how S0 is built; the report says which, and what `auto` measured.
+#[test]
+fn base_flag_chooses_the_base_and_the_report_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.obj");
+    shrinkwrap::mesh::io::write_mesh(
+        &input,
+        &shrinkwrap::shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 3),
+    )
+    .unwrap();
+    let report = |base: &str| -> serde_json::Value {
+        let r = dir.path().join(format!("{base}.json"));
+        let status = shrinkwrap()
+            .arg("remesh")
+            .arg(&input)
+            .arg("-o")
+            .arg(dir.path().join(format!("{base}.obj")))
+            .args([
+                "--levels",
+                "2",
+                "--quiet",
+                "--backend",
+                "cpu",
+                "--base",
+                base,
+                "--report",
+            ])
+            .arg(&r)
+            .status()
+            .unwrap();
+        assert!(status.success(), "--base {base}");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&r).unwrap()).unwrap();
+        v["summary"].clone()
+    };
+    let grow = report("grow");
+    assert_eq!(grow["base_strategy"], "grow");
+    assert_eq!(grow["base_candidates"].as_array().unwrap().len(), 0);
+    let sample = report("sample");
+    assert_eq!(sample["base_strategy"], "sample");
+    assert_eq!(sample["base_faces"], 72);
+    let auto = report("auto");
+    let c = auto["base_candidates"].as_array().unwrap();
+    assert_eq!(c.len(), 2);
+    let chosen: Vec<_> = c.iter().filter(|x| x["chosen"] == true).collect();
+    assert_eq!(chosen.len(), 1);
+    assert_eq!(auto["base_strategy"], chosen[0]["strategy"]);
+    assert_eq!(auto["base_faces"], chosen[0]["base_faces"]);
+
+    let out = shrinkwrap()
+        .arg("remesh")
+        .arg(&input)
+        .arg("-o")
+        .arg(dir.path().join("bad.obj"))
+        .args(["--base", "pyramid"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("grow"));
+    assert!(!dir.path().join("bad.obj").exists());
+}

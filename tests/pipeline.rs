@@ -3,6 +3,7 @@
 mod common;
 
 use common::*;
+use shrinkwrap::base::BaseStrategy;
 use shrinkwrap::kernels::CpuKernels;
 use shrinkwrap::metrics::ClosestPoint;
 use shrinkwrap::{Options, Remeshed, TriMesh, mesh::io, shapes};
@@ -112,9 +113,90 @@ fn hierarchy_invariants_on_generated_shapes() {
     }
 }
 
+fn run_with(mesh: TriMesh, levels: u32, strategy: BaseStrategy, faces: Option<usize>) -> Remeshed {
+    let mut opts = Options::default();
+    opts.wrap.levels = levels;
+    opts.base.strategy = strategy;
+    opts.base.target_faces = faces;
+    shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).expect("remesh succeeds")
+}
+
+/// Each way of building the base keeps every invariant; `sample` gives its documented size.
+#[test]
+fn every_base_strategy_keeps_the_invariants() {
+    use glam::DVec3;
+    for (name, mesh) in [
+        ("ellipsoid", shapes::ellipsoid(DVec3::new(3.0, 1.0, 0.5), 4)),
+        ("demo", shapes::demo_shape()),
+    ] {
+        for strategy in [BaseStrategy::Grow, BaseStrategy::Sample] {
+            let r = run_with(mesh.clone(), 3, strategy, None);
+            check_hierarchy(&format!("{name} {strategy:?}"), &r);
+            assert_eq!(r.summary.base_strategy, strategy, "{name}");
+            assert!(
+                r.summary.base_candidates.is_empty(),
+                "{name}: one candidate"
+            );
+            if strategy == BaseStrategy::Sample {
+                assert_eq!(r.summary.base_faces, shrinkwrap::base::SAMPLED_FACES);
+            }
+        }
+        let r = run_with(mesh, 2, BaseStrategy::Sample, Some(40));
+        check_hierarchy(&format!("{name} sample 40"), &r);
+        assert_eq!(r.summary.base_faces, 40);
+    }
+}
+
+/// `auto` measures both candidates at the probe level, keeps the best-shaped one within the
+/// distance slack of the grown base, and carries on from the probe: the result is the same
+/// hierarchy, bit for bit, as a run with the chosen base alone.
+#[test]
+fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
+    let mesh = shapes::demo_shape();
+    let auto = run_with(mesh.clone(), 3, BaseStrategy::Auto, None);
+    check_hierarchy("demo auto", &auto);
+    let c = &auto.summary.base_candidates;
+    assert_eq!(c.len(), 2, "grown and sampled");
+    assert_eq!(c[0].strategy, BaseStrategy::Grow);
+    assert_eq!(c[1].strategy, BaseStrategy::Sample);
+    let bound = c[0].hausdorff * shrinkwrap::remesh::HAUSDORFF_SLACK;
+    for x in c {
+        assert_eq!(x.probe_level, shrinkwrap::remesh::probe_level(3));
+        assert_eq!(
+            x.eligible,
+            x.strategy == BaseStrategy::Grow || x.hausdorff <= bound
+        );
+        assert!((x.shape_score - (x.p1_deg - 100.0 * x.bad_share)).abs() < 1e-12);
+    }
+    let chosen: Vec<_> = c.iter().filter(|x| x.chosen).collect();
+    assert_eq!(chosen.len(), 1);
+    let best = chosen[0];
+    assert!(best.eligible);
+    for x in c.iter().filter(|x| x.eligible) {
+        assert!(best.shape_score >= x.shape_score);
+    }
+    assert_eq!(auto.summary.base_strategy, best.strategy);
+    assert_eq!(auto.summary.base_faces, best.base_faces);
+    let alone = match best.strategy {
+        BaseStrategy::Grow => run_with(mesh, 3, BaseStrategy::Grow, None),
+        _ => run_with(mesh, 3, BaseStrategy::Sample, Some(best.base_faces)),
+    };
+    for (k, (a, b)) in auto
+        .hierarchy
+        .levels
+        .iter()
+        .zip(&alone.hierarchy.levels)
+        .enumerate()
+    {
+        assert_eq!(a.faces, b.faces, "level {k} faces");
+        assert_eq!(a.positions, b.positions, "level {k} positions");
+    }
+}
+
 /// The demo shape (a U-bent tube ending in a thin finger) stays close to its input. The bound
 /// is loose on purpose: it guards against regressions, it is not the quality goal (measured:
-/// Hausdorff 2.3%, RMS 0.12% of the diagonal at level 4).
+/// Hausdorff 0.36%, RMS 0.017% of the diagonal at level 4 with the base choice; 2.3% and
+/// 0.12% with the grown base alone).
 #[test]
 fn demo_shape_remeshes_with_bounded_error() {
     let r = run(shapes::demo_shape(), 4);
@@ -125,8 +207,8 @@ fn demo_shape_remeshes_with_bounded_error() {
         d.hausdorff * 100.0,
         d.rms * 100.0
     );
-    assert!(d.hausdorff < 0.035, "Hausdorff {}", d.hausdorff);
-    assert!(d.rms < 0.0025, "RMS {}", d.rms);
+    assert!(d.hausdorff < 0.012, "Hausdorff {}", d.hausdorff);
+    assert!(d.rms < 0.001, "RMS {}", d.rms);
 }
 
 /// The optional sphere-domain shape optimisation keeps every invariant, and it improves the
@@ -207,7 +289,7 @@ fn every_real_mesh_remeshes_to_level_5() {
         // Regression bounds, looser than the goals (see README "Results").
         assert!(d.hausdorff < 0.025, "{name}: Hausdorff {}", d.hausdorff);
         assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
-        if ["spot.obj", "fandisk.off", "igea.ply"].contains(&name) {
+        if ["spot.obj", "fandisk.off", "hammer.obj", "igea.ply"].contains(&name) {
             assert!(
                 s.angles.p1_deg > 10.0,
                 "{name}: 1st-percentile angle {}",

@@ -245,3 +245,42 @@ pub fn surface_distances_with(
         diagonal: diag,
     }
 }
+
+/// A quick two-sided Hausdorff estimate for comparing candidates (relative to the reference's
+/// diagonal): the reference's vertices against the candidate, and the candidate's vertices,
+/// face centroids and edge midpoints against the reference (`reference_cp`, built once by
+/// the caller). No random samples, so cheaper than [`surface_distances`] when the reference
+/// is large; never above it by construction of the point sets, and close to it when the
+/// reference is much finer than the candidate.
+pub fn vertex_hausdorff(
+    reference: &TriMesh,
+    reference_cp: &ClosestPoint,
+    candidate: &TriMesh,
+) -> f64 {
+    let cp_cand = ClosestPoint::new(candidate);
+    let to_cand = reference
+        .positions
+        .par_iter()
+        .map(|&p| cp_cand.query(p).dist)
+        .reduce(|| 0.0, f64::max);
+    let pts: Vec<DVec3> = candidate
+        .positions
+        .iter()
+        .copied()
+        .chain((0..candidate.faces.len()).map(|f| {
+            let [a, b, c] = candidate.corners(f);
+            (a + b + c) / 3.0
+        }))
+        .chain(candidate.faces.iter().flat_map(|f| {
+            (0..3).map(move |k| {
+                0.5 * (candidate.positions[f[k] as usize]
+                    + candidate.positions[f[(k + 1) % 3] as usize])
+            })
+        }))
+        .collect();
+    let to_ref = pts
+        .par_iter()
+        .map(|&p| reference_cp.query(p).dist)
+        .reduce(|| 0.0, f64::max);
+    to_cand.max(to_ref) / reference.diagonal()
+}

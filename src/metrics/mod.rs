@@ -14,5 +14,6 @@ pub mod stats;
 pub use closest::{ClosestPoint, Hit, closest_point_on_triangle};
 pub use distances::{
     DistanceOptions, Distances, sample_surface, surface_distances, surface_distances_with,
+    vertex_hausdorff,
 };
 pub use stats::{AngleStats, angle_stats, coefficient_of_variation, folded_edges};
