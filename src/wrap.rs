@@ -58,10 +58,15 @@ pub struct WrapOptions {
     /// 1st-percentile angle 14.7° → 19.9°, Hausdorff 0.51% → 0.60%; armadillo folded edges
     /// 238 → 67, Hausdorff 2.75% → 4.30%). Default 0 (off).
     pub sphere_shape_sweeps: u32,
-    /// Relaxation steps per level on the surface. Default 30 (measured at level 5: 60 steps
-    /// gave the same distances and angles to within noise on armadillo, horse and knight, at
-    /// twice the time).
+    /// Relaxation steps per surface level below the finest. Default 60 (measured at level 5,
+    /// 30 → 60 with 30 on the finest level: hammer 1st-percentile angle 18.4° → 20.5° and
+    /// spot 20.4° → 22.0° (both on sampled bases); armadillo, horse and knight the same to
+    /// within noise).
     pub surface_steps: u32,
+    /// Relaxation steps on the finest level, when it is a surface level. Default 30 (60
+    /// changed the angles by noise and took horse's Hausdorff distance from 0.99% to 1.003%,
+    /// for twice the time of the most expensive level).
+    pub finest_surface_steps: u32,
     /// Weight of the shape term (equilateral targets) against the density-weighted umbrella
     /// in the surface relaxation, 0..1. The umbrella alone is affine-invariant and keeps the
     /// stretch the sphere map leaves; the shape term undoes some of it. Default 0.5.
@@ -114,7 +119,8 @@ impl Default for WrapOptions {
             levels: 5,
             sphere_steps: 24,
             sphere_shape_sweeps: 0,
-            surface_steps: 30,
+            surface_steps: 60,
+            finest_surface_steps: 30,
             surface_shape: 0.5,
             surface_leash: 0.0,
             repair_sweeps: 30,
@@ -362,6 +368,7 @@ fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
                 "sphere_steps" => o.sphere_steps = x as u32,
                 "sphere_shape_sweeps" => o.sphere_shape_sweeps = x as u32,
                 "surface_steps" => o.surface_steps = x as u32,
+                "finest_steps" => o.finest_surface_steps = x as u32,
                 "shape" => o.surface_shape = x as f32,
                 "leash" => o.surface_leash = x as f32,
                 "repair" => o.repair_sweeps = x as u32,
@@ -520,7 +527,14 @@ impl<'a> Wrapping<'a> {
                 shape_sweeps(kernels, surfaces, &mut level, opts);
                 r
             }
-            Domain::Surface => relax_surface(kernels, surfaces, &mut level, opts),
+            Domain::Surface => {
+                let steps = if k == opts.levels {
+                    opts.finest_surface_steps
+                } else {
+                    opts.surface_steps
+                };
+                relax_surface(kernels, surfaces, &mut level, opts, steps)
+            }
         };
         if k == opts.levels && opts.repair_sweeps > 0 {
             let mask = repair_mask(&level, opts.repair_angle);
@@ -775,9 +789,9 @@ fn relax_surface(
     surfaces: &Surfaces,
     level: &mut Level,
     opts: &WrapOptions,
+    steps: u32,
 ) -> usize {
     let n = level.points.len();
-    let steps = opts.surface_steps;
     let mut density = Vec::new();
     let mut moved = Vec::new();
     let mut fell_back = 0;

@@ -291,10 +291,11 @@ fn every_real_mesh_remeshes_to_level_5() {
         assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
         if ["spot.obj", "fandisk.off", "hammer.obj", "igea.ply"].contains(&name) {
             assert!(
-                s.angles.p1_deg > 10.0,
+                s.angles.p1_deg > 15.0,
                 "{name}: 1st-percentile angle {}",
                 s.angles.p1_deg
             );
+            assert_eq!(s.angles.below_5deg, 0, "{name}: faces under 5°");
         }
     }
 }
