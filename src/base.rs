@@ -44,7 +44,7 @@ pub struct BaseOptions {
 }
 
 /// Which base mesh to build.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum BaseStrategy {
     /// The paper's: grown from the icosahedron by relaxation and splits ([`build`]).
@@ -58,6 +58,17 @@ pub enum BaseStrategy {
     /// (`remesh::choose_base`).
     #[default]
     Auto,
+}
+
+impl BaseStrategy {
+    /// The name used on the command line (`--base NAME`) and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            BaseStrategy::Grow => "grow",
+            BaseStrategy::Sample => "sample",
+            BaseStrategy::Auto => "auto",
+        }
+    }
 }
 
 /// Face count of a sampled base when no target is given (38 vertices; the paper reports

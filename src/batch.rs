@@ -19,6 +19,7 @@
 //! on the listing order, the machine or the other files, so that N independent jobs (a Slurm
 //! array, Kubernetes indexed jobs, GNU parallel) cover the dataset exactly once.
 
+use crate::base::BaseStrategy;
 use crate::mesh::io::{Format, write_atomically};
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -35,6 +36,8 @@ pub struct BatchOptions {
     pub levels: u32,
     /// Target base-mesh face count, passed on as `--base-faces` (None: the default growth).
     pub base_faces: Option<usize>,
+    /// How each base mesh is built, passed on as `--base`. Default [`BaseStrategy::Auto`].
+    pub base: BaseStrategy,
     /// Meshes converted at once (child processes). Default: the number of CPU cores.
     pub jobs: usize,
     /// This job's share of the files, `(k, n)` with `k < n`. Default `(0, 1)`: all files.
@@ -48,6 +51,7 @@ impl Default for BatchOptions {
         Self {
             levels: 5,
             base_faces: None,
+            base: BaseStrategy::Auto,
             jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
             shard: (0, 1),
             timeout: None,
@@ -343,7 +347,14 @@ const MARKER: &str = "batch.json";
 struct Marker {
     levels: u32,
     base_faces: Option<usize>,
+    /// Missing in markers written before `--base` existed, when every base was grown.
+    #[serde(default = "grown")]
+    base: BaseStrategy,
     row: Row,
+}
+
+fn grown() -> BaseStrategy {
+    BaseStrategy::Grow
 }
 
 impl Job<'_> {
@@ -358,7 +369,10 @@ impl Job<'_> {
                 .ok()
                 .and_then(|b| serde_json::from_slice::<Marker>(&b).ok());
             return match marker {
-                Some(m) if (m.levels, m.base_faces) == (self.opts.levels, self.opts.base_faces) => {
+                Some(m)
+                    if (m.levels, m.base_faces, m.base)
+                        == (self.opts.levels, self.opts.base_faces, self.opts.base) =>
+                {
                     Row {
                         status: "skipped".into(),
                         message: "done in an earlier run".into(),
@@ -368,11 +382,12 @@ impl Job<'_> {
                 Some(m) => fail(
                     "output_exists",
                     format!(
-                        "{} was converted with --levels {}{}; remove it (or choose another OUT_DIR) to convert it with these options",
+                        "{} was converted with --levels {}{} --base {}; remove it (or choose another OUT_DIR) to convert it with these options",
                         target.display(),
                         m.levels,
                         m.base_faces
-                            .map_or(String::new(), |b| format!(" --base-faces {b}"))
+                            .map_or(String::new(), |b| format!(" --base-faces {b}")),
+                        m.base.name()
                     ),
                 ),
                 None => fail(
@@ -408,6 +423,7 @@ impl Job<'_> {
             let marker = Marker {
                 levels: self.opts.levels,
                 base_faces: self.opts.base_faces,
+                base: self.opts.base,
                 row,
             };
             let bytes = serde_json::to_vec_pretty(&marker).expect("a marker serializes");
@@ -458,6 +474,8 @@ impl Job<'_> {
             .arg(dir.join("error.json"))
             .arg("--levels")
             .arg(self.opts.levels.to_string())
+            .arg("--base")
+            .arg(self.opts.base.name())
             .arg("--quiet")
             .stdin(Stdio::null())
             .stdout(Stdio::null())

@@ -50,9 +50,12 @@ enum Command {
         /// Subdivision levels m of every mesh.
         #[arg(short, long, default_value_t = 5)]
         levels: u32,
-        /// Target face count of each base mesh (default: grown per mesh).
+        /// Target face count of each base mesh (default: chosen per mesh).
         #[arg(long, value_name = "N")]
         base_faces: Option<usize>,
+        /// How each base mesh is built (as `remesh --base`).
+        #[arg(long, value_enum, default_value_t = BaseArg::Auto)]
+        base: BaseArg,
         /// Meshes converted at once [default: number of CPU cores].
         #[arg(short, long, value_name = "N")]
         jobs: Option<usize>,
@@ -295,6 +298,7 @@ fn run(cli: Cli) -> Result<()> {
             out_dir,
             levels,
             base_faces,
+            base,
             jobs,
             shard,
             timeout_per_mesh,
@@ -303,6 +307,7 @@ fn run(cli: Cli) -> Result<()> {
             let mut opts = shrinkwrap::batch::BatchOptions {
                 levels,
                 base_faces,
+                base: base.into(),
                 ..Default::default()
             };
             if let Some(j) = jobs {

@@ -196,6 +196,13 @@ fn batch_gives_each_file_its_status_and_a_rerun_skips_the_finished_ones() {
     assert_eq!(r.status, "output_exists");
     assert!(r.message.contains("--levels 2"), "{}", r.message);
     assert_eq!(before, mtime(&out.join("ellipsoid.obj/remeshed.obj")));
+    // The base strategy is one of those options.
+    let other = run_batch(&input, &out, &["--base", "grow"]);
+    assert_eq!(other.status.code(), Some(1));
+    let r = &rows_by_path(&out.join("summary.csv"))["ellipsoid.obj"];
+    assert_eq!(r.status, "output_exists");
+    assert!(r.message.contains("--base auto"), "{}", r.message);
+    assert_eq!(before, mtime(&out.join("ellipsoid.obj/remeshed.obj")));
 
     // Once the failures are gone, every mesh has succeeded and the exit status is 0.
     std::fs::remove_file(input.join("open.obj")).unwrap();
