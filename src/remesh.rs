@@ -133,6 +133,13 @@ pub fn remesh(
     let candidates = base_candidates(&mesh, &map.points, &opts.base, &|pts| {
         surfaces.evaluate(kernels, pts)
     });
+    let sampled = candidates.iter().any(|c| c.0 == BaseStrategy::Sample);
+    if opts.base.strategy != BaseStrategy::Grow && !sampled {
+        notes.push(
+            "no sampled base could be built (too few vertices, or their sphere points do not surround the centre); the grown base was used"
+                .to_string(),
+        );
+    }
     timings.base_mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();

@@ -145,6 +145,18 @@ fn every_base_strategy_keeps_the_invariants() {
         check_hierarchy(&format!("{name} sample 40"), &r);
         assert_eq!(r.summary.base_faces, 40);
     }
+    // Twelve vertices cannot give a 72-face sampled base: the grown one is used, with a note.
+    let r = run_with(shapes::icosahedron(), 1, BaseStrategy::Sample, None);
+    check_hierarchy("icosahedron sample", &r);
+    assert_eq!(r.summary.base_strategy, BaseStrategy::Grow);
+    assert!(
+        r.summary
+            .notes
+            .iter()
+            .any(|n| n.contains("no sampled base")),
+        "{:?}",
+        r.summary.notes
+    );
 }
 
 /// `auto` measures both candidates at the probe level, keeps the best-shaped one within the
