@@ -179,6 +179,11 @@ struct Common {
     /// to a probe level; the better-shaped is kept unless it is farther from M).
     #[arg(long, value_enum, default_value_t = BaseArg::Auto)]
     base: BaseArg,
+    /// Sweeps of shape optimisation after each sphere-domain level: better angles for a
+    /// little distance on protrusions (5 sweeps at level 5: horse faces under 5° 567 → 186,
+    /// Hausdorff 0.99% → 1.20%). Default 0.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    shape_sweeps: u32,
     /// Write a JSON report (counts, timings, distances, angles, flips).
     #[arg(long, value_name = "FILE.json")]
     report: Option<PathBuf>,
@@ -706,6 +711,7 @@ fn run_remesh(
     opts.wrap.levels = common.levels;
     opts.base.target_faces = common.base_faces;
     opts.base.strategy = common.base.into();
+    opts.wrap.sphere_shape_sweeps = common.shape_sweeps;
     let bar = Bars::new(!common.quiet && std::io::stderr().is_terminal());
     let progress = |stage: &str, done: usize, total: usize| bar.update(stage, done, total);
     let mut result = shrinkwrap::remesh(mesh, &opts, &*selected.kernels, &progress)?;

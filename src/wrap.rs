@@ -53,10 +53,13 @@ pub struct WrapOptions {
     /// Relaxation steps per level in the sphere domain. Default 24.
     pub sphere_steps: u32,
     /// Sweeps of shape optimisation in the sphere domain after the umbrella steps of each
-    /// sphere level (and on S0). Improves angles, but at coarse levels it trades away
-    /// protrusions (measured at level 5 with 5 sweeps, other options at their defaults: spot
-    /// 1st-percentile angle 14.7° → 19.9°, Hausdorff 0.51% → 0.60%; armadillo folded edges
-    /// 238 → 67, Hausdorff 2.75% → 4.30%). Default 0 (off).
+    /// sphere level (and on S0); `--shape-sweeps` on the command line. Improves angles and
+    /// trades away some distance on protrusions. Measured at level 5 with 5 sweeps, other
+    /// options at their defaults (base choice, coverage bound): armadillo 1st-percentile
+    /// angle 5.6° → 6.5°, faces under 5° 143 → 57, Hausdorff 1.28% → 1.37%; horse faces under
+    /// 5° 567 → 186, folded edges 73 → 49, Hausdorff 0.99% → 1.20%; hammer 20.5° → 24.6°; spot
+    /// 22.0° → 25.3°, Hausdorff 0.24% → 0.30%. Sweeps on the finer sphere levels only (from
+    /// level 2 or 3) cost more distance, not less (armadillo 1.80%, 1.95%). Default 0 (off).
     pub sphere_shape_sweeps: u32,
     /// Relaxation steps per surface level below the finest. Default 60 (measured at level 5,
     /// 30 → 60 with 30 on the finest level: hammer 1st-percentile angle 18.4° → 20.5° and

@@ -242,6 +242,33 @@ fn base_flag_chooses_the_base_and_the_report_says_so() {
     assert_eq!(auto["base_strategy"], chosen[0]["strategy"]);
     assert_eq!(auto["base_faces"], chosen[0]["base_faces"]);
 
+    // --shape-sweeps reaches the run: the same base, other positions.
+    let swept = dir.path().join("swept.obj");
+    let status = shrinkwrap()
+        .arg("remesh")
+        .arg(&input)
+        .arg("-o")
+        .arg(&swept)
+        .args([
+            "--levels",
+            "2",
+            "--quiet",
+            "--backend",
+            "cpu",
+            "--base",
+            "grow",
+        ])
+        .args(["--shape-sweeps", "3"])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let plain = shrinkwrap::mesh::io::read_mesh(&dir.path().join("grow.obj"))
+        .unwrap()
+        .mesh;
+    let swept = shrinkwrap::mesh::io::read_mesh(&swept).unwrap().mesh;
+    assert_eq!(plain.faces, swept.faces);
+    assert_ne!(plain.positions, swept.positions);
+
     let out = shrinkwrap()
         .arg("remesh")
         .arg(&input)
