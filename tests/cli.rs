@@ -203,38 +203,31 @@ fn base_flag_chooses_the_base_and_the_report_says_so() {
         &shrinkwrap::shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 3),
     )
     .unwrap();
-    let report = |base: &str| -> serde_json::Value {
-        let r = dir.path().join(format!("{base}.json"));
+    // A level-2 run of the ellipsoid into NAME.obj and NAME.json, with `extra` arguments.
+    let run = |name: &str, extra: &[&str]| -> serde_json::Value {
+        let r = dir.path().join(format!("{name}.json"));
         let status = shrinkwrap()
             .arg("remesh")
             .arg(&input)
             .arg("-o")
-            .arg(dir.path().join(format!("{base}.obj")))
-            .args([
-                "--levels",
-                "2",
-                "--quiet",
-                "--backend",
-                "cpu",
-                "--base",
-                base,
-                "--report",
-            ])
+            .arg(dir.path().join(format!("{name}.obj")))
+            .args(["--levels", "2", "--quiet", "--backend", "cpu", "--report"])
             .arg(&r)
+            .args(extra)
             .status()
             .unwrap();
-        assert!(status.success(), "--base {base}");
+        assert!(status.success(), "{extra:?}");
         let v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&r).unwrap()).unwrap();
         v["summary"].clone()
     };
-    let grow = report("grow");
+    let grow = run("grow", &["--base", "grow"]);
     assert_eq!(grow["base_strategy"], "grow");
     assert_eq!(grow["base_candidates"].as_array().unwrap().len(), 0);
-    let sample = report("sample");
+    let sample = run("sample", &["--base", "sample"]);
     assert_eq!(sample["base_strategy"], "sample");
     assert_eq!(sample["base_faces"], 72);
-    let auto = report("auto");
+    let auto = run("auto", &[]);
     let c = auto["base_candidates"].as_array().unwrap();
     assert_eq!(c.len(), 2);
     let chosen: Vec<_> = c.iter().filter(|x| x["chosen"] == true).collect();
@@ -243,29 +236,13 @@ fn base_flag_chooses_the_base_and_the_report_says_so() {
     assert_eq!(auto["base_faces"], chosen[0]["base_faces"]);
 
     // --shape-sweeps reaches the run: the same base, other positions.
-    let swept = dir.path().join("swept.obj");
-    let status = shrinkwrap()
-        .arg("remesh")
-        .arg(&input)
-        .arg("-o")
-        .arg(&swept)
-        .args([
-            "--levels",
-            "2",
-            "--quiet",
-            "--backend",
-            "cpu",
-            "--base",
-            "grow",
-        ])
-        .args(["--shape-sweeps", "3"])
-        .status()
-        .unwrap();
-    assert!(status.success());
-    let plain = shrinkwrap::mesh::io::read_mesh(&dir.path().join("grow.obj"))
-        .unwrap()
-        .mesh;
-    let swept = shrinkwrap::mesh::io::read_mesh(&swept).unwrap().mesh;
+    run("swept", &["--base", "grow", "--shape-sweeps", "3"]);
+    let read = |name: &str| {
+        shrinkwrap::mesh::io::read_mesh(&dir.path().join(format!("{name}.obj")))
+            .unwrap()
+            .mesh
+    };
+    let (plain, swept) = (read("grow"), read("swept"));
     assert_eq!(plain.faces, swept.faces);
     assert_ne!(plain.positions, swept.positions);
 

@@ -360,3 +360,25 @@ fn agrees_with_quality_py() {
         assert!((s.max_deg - py("max_angle_max")).abs() < 1e-6);
     }
 }
+
+/// The quick vertex estimate used to compare candidate bases: zero for a mesh against itself,
+/// never above the full sampled Hausdorff distance (its points are a subset of those), and
+/// close to it for a coarse sphere against a fine one (the analytic gap of a chord mesh).
+#[test]
+fn vertex_hausdorff_is_a_lower_estimate_close_to_the_full_one() {
+    use shrinkwrap::metrics::vertex_hausdorff;
+    let fine = icosphere(5);
+    let cp = ClosestPoint::new(&fine);
+    assert!(vertex_hausdorff(&fine, &cp, &fine) < 1e-12);
+    let bump = bumped_sphere(5, 0.3, 0.3);
+    let cp_bump = ClosestPoint::new(&bump);
+    for coarse in [icosphere(2), icosphere(3), scaled(&icosphere(4), 1.02)] {
+        let quick = vertex_hausdorff(&bump, &cp_bump, &coarse);
+        let full = surface_distances(&bump, &coarse).hausdorff;
+        assert!(
+            quick <= full * (1.0 + 1e-9),
+            "quick {quick} above full {full}"
+        );
+        assert!(quick >= 0.8 * full, "quick {quick} far below full {full}");
+    }
+}
