@@ -18,7 +18,7 @@ use crate::mesh::Topology;
 use crate::{TriMesh, metrics::coefficient_of_variation};
 use glam::DVec3;
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// How the base mesh is grown.
 #[derive(Clone, Debug)]
@@ -180,14 +180,6 @@ struct Cells<'a> {
     cell: Vec<u32>,
 }
 
-/// Area on M of each face.
-fn face_areas(mesh: &TriMesh) -> Vec<f64> {
-    (0..mesh.faces.len())
-        .into_par_iter()
-        .map(|f| mesh.face_area(f))
-        .collect()
-}
-
 impl<'a> Cells<'a> {
     /// One sample per face of M (its centroid on the sphere, weighted by its area on M), all
     /// in cell 0 until assigned.
@@ -240,7 +232,7 @@ pub fn build(
 ) -> BaseMesh {
     let area_m = mesh.area();
     let (mut pts, mut faces) = icosahedron();
-    let weights = face_areas(mesh);
+    let weights = mesh.face_areas();
     let mut cells = Cells::new(mesh, sphere, &weights);
     let mut adj = face_adjacency(&faces);
     cells.assign(&pts, &faces, &adj);
@@ -625,10 +617,10 @@ pub fn sphere_hull(pts: &[DVec3]) -> Option<Vec<[u32; 3]>> {
         if !visible.iter().any(|&v| v) {
             return None;
         }
-        let mut directed: HashMap<(u32, u32), ()> = HashMap::new();
+        let mut directed: HashSet<(u32, u32)> = HashSet::new();
         for (f, _) in faces.iter().zip(&visible).filter(|(_, v)| **v) {
             for k in 0..3 {
-                directed.insert((f[k], f[(k + 1) % 3]), ());
+                directed.insert((f[k], f[(k + 1) % 3]));
             }
         }
         let mut next: Vec<[u32; 3]> = Vec::with_capacity(faces.len() + 2);
@@ -639,8 +631,8 @@ pub fn sphere_hull(pts: &[DVec3]) -> Option<Vec<[u32; 3]>> {
         }
         // Horizon: edges of visible faces whose twin is not on a visible face.
         let mut horizon: Vec<(u32, u32)> = directed
-            .keys()
-            .filter(|&&(a, b)| !directed.contains_key(&(b, a)))
+            .iter()
+            .filter(|&&(a, b)| !directed.contains(&(b, a)))
             .copied()
             .collect();
         horizon.sort_unstable();
@@ -686,7 +678,7 @@ pub fn build_sampled(
             break;
         }
     }
-    let weights = face_areas(mesh);
+    let weights = mesh.face_areas();
     let mut cells = Cells::new(mesh, sphere, &weights);
     let adj = face_adjacency(&faces);
     cells.assign(&pts, &faces, &adj);

@@ -34,7 +34,7 @@ use std::time::{Duration, Instant};
 pub struct BatchOptions {
     /// Subdivision levels m of every mesh (at most 10).
     pub levels: u32,
-    /// Target base-mesh face count, passed on as `--base-faces` (None: the default growth).
+    /// Target base-mesh face count, passed on as `--base-faces` (None: per `--base`).
     pub base_faces: Option<usize>,
     /// How each base mesh is built, passed on as `--base`. Default [`BaseStrategy::Auto`].
     pub base: BaseStrategy,

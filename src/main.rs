@@ -169,8 +169,9 @@ struct Common {
     /// Subdivision levels m: S_m has base_faces · 4^m faces.
     #[arg(short, long, default_value_t = 5)]
     levels: u32,
-    /// Target face count of the base mesh S0 (even, >= 20). Default: grow until the base cells
-    /// have near equal area, at most 128 faces.
+    /// Target face count of the base mesh S0 (even, >= 20), whichever way it is built.
+    /// Default: per `--base` (grown until the cells have near equal area, at most 128 faces;
+    /// sampled: 72).
     #[arg(long, value_name = "N")]
     base_faces: Option<usize>,
     /// How the base mesh is built: `grow` (the paper's: an icosahedron relaxed and split on the

@@ -148,12 +148,7 @@ pub fn remesh(
     timings.base_choice = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let levels = wrapping.opts.levels;
-    progress("shrink wrap", wrapping.level() as usize, levels as usize);
-    while wrapping.level() < levels {
-        wrapping.advance();
-        progress("shrink wrap", wrapping.level() as usize, levels as usize);
-    }
+    wrapping.advance_to(wrapping.opts.levels, progress);
     let hierarchy = wrapping.finish();
     timings.shrink_wrap = t.elapsed().as_secs_f64();
 
@@ -298,9 +293,7 @@ pub fn choose_base<'a>(
     for (i, (strategy, base)) in candidates.into_iter().enumerate() {
         progress("choosing the base mesh", i, count);
         let mut w = Wrapping::new(kernels, surfaces, &base, opts)?;
-        while w.level() < probe {
-            w.advance();
-        }
+        w.advance_to(probe, &|_, _, _| {});
         let level = w.finest();
         let angles = metrics::angle_stats(level);
         let folds = metrics::folded_edges(level, -0.5);

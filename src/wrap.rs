@@ -396,11 +396,7 @@ pub fn wrap(
     progress: Progress,
 ) -> Result<Hierarchy> {
     let mut w = Wrapping::new(kernels, surfaces, base, opts)?;
-    progress("shrink wrap", 0, w.opts.levels as usize);
-    while w.level() < w.opts.levels {
-        w.advance();
-        progress("shrink wrap", w.level() as usize, w.opts.levels as usize);
-    }
+    w.advance_to(w.opts.levels, progress);
     Ok(w.finish())
 }
 
@@ -481,8 +477,18 @@ impl<'a> Wrapping<'a> {
         self.levels.last().expect("level 0 exists")
     }
 
+    /// Advance to level `k` (no further than `opts.levels`), reporting each level done.
+    pub fn advance_to(&mut self, k: u32, progress: Progress) {
+        let total = self.opts.levels as usize;
+        progress("shrink wrap", self.level() as usize, total);
+        while self.level() < k.min(self.opts.levels) {
+            self.advance();
+            progress("shrink wrap", self.level() as usize, total);
+        }
+    }
+
     /// Split and relax one more level (with the final repair on level `opts.levels`).
-    pub fn advance(&mut self) {
+    fn advance(&mut self) {
         let (kernels, surfaces, opts) = (self.kernels, self.surfaces, &self.opts);
         let k = self.level() + 1;
         let t = Instant::now();

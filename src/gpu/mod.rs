@@ -644,6 +644,52 @@ impl GpuKernels {
         Ok(b)
     }
 
+    /// Record a ray kernel (`project`, `sphere_eval`): one invocation per element of `input`
+    /// (binding 1, windowed per chunk), its `SurfacePoint` (binding 2, windowed), the BVH
+    /// (bindings 3–6, whole) and `extra` whole arrays from binding 7 on.
+    pub(crate) fn ray_job<T: Pod>(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        labels: [&str; 2],
+        input: &[T],
+        bvh: &BvhBuffers,
+        extra: &[&Array],
+    ) -> std::result::Result<Job, GpuFailure> {
+        let strides = [
+            std::mem::size_of::<T>() as u64,
+            std::mem::size_of::<SurfacePoint>() as u64,
+        ];
+        let plan = self.plan(input.len(), &strides, None)?;
+        let input_a = self.upload(labels[0], input);
+        let out = self.output::<SurfacePoint>(labels[1], input.len());
+        let dispatches = plan
+            .iter()
+            .map(|c| {
+                let chunk = self.chunk_uniform(c);
+                let (first, count) = (c.first as u64, c.count as u64);
+                let mut entries = vec![
+                    (0, chunk.as_entire_binding()),
+                    (1, input_a.window(first, count)),
+                    (2, out.window(first, count)),
+                    (3, bvh.nodes.whole()),
+                    (4, bvh.prim_indices.whole()),
+                    (5, bvh.vertices.whole()),
+                    (6, bvh.faces.whole()),
+                ];
+                entries.extend((7..).zip(extra.iter().map(|a| a.whole())));
+                Dispatch {
+                    pipeline: pipeline.clone(),
+                    bind_group: self.bind_group(pipeline, &entries),
+                    invocations: c.count,
+                }
+            })
+            .collect();
+        Ok(Job {
+            dispatches,
+            output: out,
+        })
+    }
+
     /// `data` uploaded, reusing the last upload when the contents are the same.
     pub(crate) fn cached_surface(&self, data: &[Vec4]) -> std::result::Result<Array, GpuFailure> {
         let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());

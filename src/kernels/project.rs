@@ -89,7 +89,7 @@ pub fn project(rays: &[ProjectRay], mesh: &MeshBvh) -> Vec<SurfacePoint> {
 
 // ---- GPU dispatch (shaders/project.wgsl) -----------------------------------------------------
 
-use crate::gpu::{Dispatch, GpuFailure, GpuKernels, Job};
+use crate::gpu::{GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record `project` over `rays` (uploaded now; the BVH is uploaded once and cached).
@@ -103,37 +103,13 @@ impl GpuKernels {
             return Ok(None);
         }
         let bvh = self.bvh_buffers(mesh)?;
-        let plan = self.plan(rays.len(), &[32, 32], None)?;
-        let pipeline = &self.pipelines.project;
-        let rays_a = self.upload("rays", rays);
-        let out = self.output::<SurfacePoint>("project out", rays.len());
-        let dispatches = plan
-            .iter()
-            .map(|c| {
-                let chunk = self.chunk_uniform(c);
-                let (first, count) = (c.first as u64, c.count as u64);
-                let bind_group = self.bind_group(
-                    pipeline,
-                    &[
-                        (0, chunk.as_entire_binding()),
-                        (1, rays_a.window(first, count)),
-                        (2, out.window(first, count)),
-                        (3, bvh.nodes.whole()),
-                        (4, bvh.prim_indices.whole()),
-                        (5, bvh.vertices.whole()),
-                        (6, bvh.faces.whole()),
-                    ],
-                );
-                Dispatch {
-                    pipeline: pipeline.clone(),
-                    bind_group,
-                    invocations: c.count,
-                }
-            })
-            .collect();
-        Ok(Some(Job {
-            dispatches,
-            output: out,
-        }))
+        let job = self.ray_job(
+            &self.pipelines.project,
+            ["rays", "project out"],
+            rays,
+            &bvh,
+            &[],
+        )?;
+        Ok(Some(job))
     }
 }

@@ -101,7 +101,7 @@ pub fn sphere_eval(queries: &[Vec4], sphere: &MeshBvh, surface: &[Vec4]) -> Vec<
 
 // ---- GPU dispatch (shaders/sphere_eval.wgsl) -------------------------------------------------
 
-use crate::gpu::{Dispatch, GpuFailure, GpuKernels, Job};
+use crate::gpu::{GpuFailure, GpuKernels, Job};
 
 impl GpuKernels {
     /// Record `sphere_eval` over `queries` (uploaded now; the BVH and `surface` are uploaded
@@ -117,38 +117,13 @@ impl GpuKernels {
         }
         let bvh = self.bvh_buffers(sphere)?;
         let surface = self.cached_surface(surface)?;
-        let plan = self.plan(queries.len(), &[16, 32], None)?;
-        let pipeline = &self.pipelines.sphere_eval;
-        let queries_a = self.upload("queries", queries);
-        let out = self.output::<SurfacePoint>("sphere_eval out", queries.len());
-        let dispatches = plan
-            .iter()
-            .map(|c| {
-                let chunk = self.chunk_uniform(c);
-                let (first, count) = (c.first as u64, c.count as u64);
-                let bind_group = self.bind_group(
-                    pipeline,
-                    &[
-                        (0, chunk.as_entire_binding()),
-                        (1, queries_a.window(first, count)),
-                        (2, out.window(first, count)),
-                        (3, bvh.nodes.whole()),
-                        (4, bvh.prim_indices.whole()),
-                        (5, bvh.vertices.whole()),
-                        (6, bvh.faces.whole()),
-                        (7, surface.whole()),
-                    ],
-                );
-                Dispatch {
-                    pipeline: pipeline.clone(),
-                    bind_group,
-                    invocations: c.count,
-                }
-            })
-            .collect();
-        Ok(Some(Job {
-            dispatches,
-            output: out,
-        }))
+        let job = self.ray_job(
+            &self.pipelines.sphere_eval,
+            ["queries", "sphere_eval out"],
+            queries,
+            &bvh,
+            &[&surface],
+        )?;
+        Ok(Some(job))
     }
 }

@@ -47,6 +47,11 @@ impl TriMesh {
     }
 
     /// Total surface area.
+    /// The area of every face, in face order.
+    pub fn face_areas(&self) -> Vec<f64> {
+        (0..self.faces.len()).map(|f| self.face_area(f)).collect()
+    }
+
     pub fn area(&self) -> f64 {
         (0..self.faces.len()).map(|f| self.face_area(f)).sum()
     }

@@ -131,7 +131,7 @@ pub fn spherical_areas(points: &[DVec3], faces: &[[u32; 3]]) -> Vec<f64> {
 }
 
 fn distortion(mesh: &TriMesh, sph: &[f64]) -> Distortion {
-    let surf: Vec<f64> = (0..mesh.faces.len()).map(|f| mesh.face_area(f)).collect();
+    let surf = mesh.face_areas();
     let ts: f64 = surf.iter().sum();
     let tp: f64 = sph.iter().sum();
     let mut r: Vec<f64> = surf
