@@ -212,8 +212,13 @@ pub struct BaseCandidate {
     /// Two-sided Hausdorff distance at the probe level, relative to M's diagonal (the quick
     /// vertex estimate, [`metrics::vertex_hausdorff`]).
     pub hausdorff: f64,
+    /// Coefficient of variation of the base-patch areas at the probe level.
+    pub patch_cv: f64,
     /// `p1_deg - 100 * bad_share`: the shape score the choice maximises.
     pub shape_score: f64,
+    /// How many of the two fidelity goals the probe level meets: Hausdorff distance at most
+    /// [`HAUSDORFF_GOAL`], patch-area CV at most [`PATCH_CV_GOAL`].
+    pub goals_met: u32,
     /// Within [`HAUSDORFF_SLACK`] of the grown base's distance (the grown base always is).
     pub eligible: bool,
     pub chosen: bool,
@@ -222,6 +227,12 @@ pub struct BaseCandidate {
 /// A candidate base may be at most this factor farther from M (Hausdorff at the probe level)
 /// than the paper's grown base to be chosen.
 pub const HAUSDORFF_SLACK: f64 = 1.1;
+
+/// The Hausdorff distance (relative to M's diagonal) a result should stay within.
+pub const HAUSDORFF_GOAL: f64 = 0.01;
+
+/// The coefficient of variation of the base-patch areas a result should stay within.
+pub const PATCH_CV_GOAL: f64 = 0.35;
 
 /// The probe level for a run to `levels`: one below the finest, at most 4 (the level-5
 /// ranking of the candidates on the test meshes matched the level-4 one, and not always the
@@ -265,9 +276,18 @@ pub fn base_candidates(
     }
 }
 
-/// Shrink-wrap every candidate base to the probe level and keep the best: the highest
-/// `shape_score` among those whose Hausdorff distance is within [`HAUSDORFF_SLACK`] of the
-/// first (grown) candidate's. The winner's loop goes on from where the probe stopped.
+/// Shrink-wrap every candidate base to the probe level and keep the best among those whose
+/// Hausdorff distance is within [`HAUSDORFF_SLACK`] of the first (grown) candidate's: the one
+/// that meets more of the fidelity goals (`goals_met`), then the highest `shape_score`. The
+/// winner's loop goes on from where the probe stopped.
+///
+/// Goals before shape: with shape alone, armadillo kept its grown base (level 5: Hausdorff
+/// 1.28%, faces under 5° 143); the sampled one meets the distance goal at the probe level and
+/// now wins (0.45%, 1325 faces under 5°). No choice on the test meshes meets the shape goals
+/// there, and every other choice but fandisk's stayed the same (fandisk, sampled now: 0.61% →
+/// 0.46%, 1st-percentile angle 30.0° → 25.3°, still no face under 5°). Horse keeps its grown
+/// base: its sampled one fails the patch-area goal (CV 0.40) as the grown one fails the
+/// distance goal at the probe level, and the grown one is better shaped.
 pub fn choose_base<'a>(
     mesh: &TriMesh,
     kernels: &'a dyn Kernels,
@@ -300,6 +320,9 @@ pub fn choose_base<'a>(
         let faces = level.faces.len().max(1) as f64;
         let bad_share = (angles.below_5deg + folds) as f64 / faces;
         let hausdorff = metrics::vertex_hausdorff(mesh, &reference, level);
+        let patch_cv = patch_area_cv(level, base.faces.len());
+        let goals_met =
+            u32::from(hausdorff <= HAUSDORFF_GOAL) + u32::from(patch_cv <= PATCH_CV_GOAL);
         measured.push(BaseCandidate {
             strategy,
             base_faces: base.faces.len(),
@@ -307,7 +330,9 @@ pub fn choose_base<'a>(
             p1_deg: angles.p1_deg,
             bad_share,
             hausdorff,
+            patch_cv,
             shape_score: angles.p1_deg - 100.0 * bad_share,
+            goals_met,
             eligible: true,
             chosen: false,
         });
@@ -321,9 +346,8 @@ pub fn choose_base<'a>(
     let best = (0..measured.len())
         .filter(|&i| measured[i].eligible)
         .max_by(|&a, &b| {
-            measured[a]
-                .shape_score
-                .total_cmp(&measured[b].shape_score)
+            (measured[a].goals_met.cmp(&measured[b].goals_met))
+                .then(measured[a].shape_score.total_cmp(&measured[b].shape_score))
                 .then(b.cmp(&a))
         })
         .unwrap_or(0);

@@ -55,7 +55,8 @@ pub struct WrapOptions {
     /// Sweeps of shape optimisation in the sphere domain after the umbrella steps of each
     /// sphere level (and on S0); `--shape-sweeps` on the command line. Improves angles and
     /// trades away some distance on protrusions. Measured at level 5 with 5 sweeps, other
-    /// options at their defaults (base choice, coverage bound): armadillo 1st-percentile
+    /// options at their defaults (coverage bound; the base choice when it ranked by shape
+    /// alone): armadillo 1st-percentile
     /// angle 5.6° → 6.5°, faces under 5° 143 → 57, Hausdorff 1.28% → 1.37%; horse faces under
     /// 5° 567 → 186, folded edges 73 → 49, Hausdorff 0.99% → 1.20%; hammer 20.5° → 24.6°; spot
     /// 22.0° → 25.3°, Hausdorff 0.24% → 0.30%. Sweeps on the finer sphere levels only (from

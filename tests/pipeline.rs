@@ -159,9 +159,10 @@ fn every_base_strategy_keeps_the_invariants() {
     );
 }
 
-/// `auto` measures both candidates at the probe level, keeps the best-shaped one within the
-/// distance slack of the grown base, and carries on from the probe: the result is the same
-/// hierarchy, bit for bit, as a run with the chosen base alone.
+/// `auto` measures both candidates at the probe level, keeps, within the distance slack of the
+/// grown base, the one that meets more of the fidelity goals and then the best-shaped, and
+/// carries on from the probe: the result is the same hierarchy, bit for bit, as a run with the
+/// chosen base alone.
 #[test]
 fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
     let mesh = shapes::demo_shape();
@@ -179,13 +180,20 @@ fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
             x.strategy == BaseStrategy::Grow || x.hausdorff <= bound
         );
         assert!((x.shape_score - (x.p1_deg - 100.0 * x.bad_share)).abs() < 1e-12);
+        assert!(x.patch_cv > 0.0 && x.patch_cv.is_finite());
+        let goals = u32::from(x.hausdorff <= shrinkwrap::remesh::HAUSDORFF_GOAL)
+            + u32::from(x.patch_cv <= shrinkwrap::remesh::PATCH_CV_GOAL);
+        assert_eq!(x.goals_met, goals);
     }
     let chosen: Vec<_> = c.iter().filter(|x| x.chosen).collect();
     assert_eq!(chosen.len(), 1);
     let best = chosen[0];
     assert!(best.eligible);
     for x in c.iter().filter(|x| x.eligible) {
-        assert!(best.shape_score >= x.shape_score);
+        assert!(
+            (best.goals_met, best.shape_score) >= (x.goals_met, x.shape_score),
+            "{best:?} chosen over {x:?}"
+        );
     }
     assert_eq!(auto.summary.base_strategy, best.strategy);
     assert_eq!(auto.summary.base_faces, best.base_faces);
@@ -298,8 +306,9 @@ fn every_real_mesh_remeshes_to_level_5() {
             s.per_level.iter().map(|l| l.domain).collect::<Vec<_>>(),
         );
         check_hierarchy(name, &r);
-        // Regression bounds, looser than the goals (see README "Results").
-        assert!(d.hausdorff < 0.025, "{name}: Hausdorff {}", d.hausdorff);
+        // Regression bounds, a little looser than the goals (see README "Results": the
+        // Hausdorff goal of 1% is met on all eight, horse at 0.99%).
+        assert!(d.hausdorff < 0.0115, "{name}: Hausdorff {}", d.hausdorff);
         assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
         if ["spot.obj", "fandisk.off", "hammer.obj", "igea.ply"].contains(&name) {
             assert!(
@@ -308,6 +317,7 @@ fn every_real_mesh_remeshes_to_level_5() {
                 s.angles.p1_deg
             );
             assert_eq!(s.angles.below_5deg, 0, "{name}: faces under 5°");
+            assert_eq!(s.folded_edges, 0, "{name}: folded edges");
         }
     }
 }
