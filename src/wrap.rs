@@ -933,10 +933,17 @@ fn apply_in_classes(
     err: &mut [f32],
     tau: f32,
 ) {
+    // The owners by face, rebuilt only after a class that gave a vertex of M another face.
+    let mut owned = None;
+    let mut stale = true;
     for class in &level.classes {
         let points = &level.points;
         let pre = &level.pre;
-        let owned = (!owner.is_empty()).then(|| by_face(owner, level.faces.len()));
+        if stale && !owner.is_empty() {
+            owned = Some(by_face(owner, level.faces.len()));
+            stale = false;
+        }
+        let owned = &owned;
         let ok: Vec<Option<Reassigned>> = class
             .par_iter()
             .map(|&v| {
@@ -944,7 +951,7 @@ fn apply_in_classes(
                 if !pending[v] || !move_keeps_fan(surfaces, level, v, &candidate[v], points, pre) {
                     return None;
                 }
-                match &owned {
+                match owned {
                     Some(owned) => {
                         coverage_move(surfaces, level, v, &candidate[v], owned, err, tau)
                     }
@@ -959,6 +966,7 @@ fn apply_in_classes(
                 level.pre[v] = surfaces.pre_image(&candidate[v]);
                 pending[v] = false;
                 for &(m, f, e) in reassigned {
+                    stale |= owner[m as usize] != f;
                     owner[m as usize] = f;
                     err[m as usize] = e;
                 }
@@ -1093,39 +1101,66 @@ fn coverage_move(
     let mp = &surfaces.surface;
     let to_pre = v3(surfaces.pre_image(to));
     let to_pos = pos(to);
+    // Only v's corner moves: a face's distance to a point grows by at most this.
+    let moved = (to_pos - pos(&level.points[v])).length();
     let excess = |e: f32| (e - tau).max(0.0).powi(2);
+    // How far inside fan face j (v at `to`) the sphere point s is (negative: outside).
+    let inside = |j: usize, s: Vec3| {
+        let [a, b] = level.fan[j];
+        let (sa, sb) = (v3(level.pre[a as usize]), v3(level.pre[b as usize]));
+        to_pre
+            .cross(sa)
+            .dot(s)
+            .min(sa.cross(sb).dot(s))
+            .min(sb.cross(to_pre).dot(s))
+    };
+    // With every fan face positive on the sphere they do not overlap, and a point inside one
+    // is outside the others: the face it is inside of is the best-scoring one.
+    let clean = (lo..hi).all(|j| {
+        let [a, b] = level.fan[j];
+        let (sa, sb) = (v3(level.pre[a as usize]), v3(level.pre[b as usize]));
+        (sa - to_pre).cross(sb - to_pre).dot(to_pre + sa + sb) > 0.0
+    });
     let mut old_err = 0.0f32;
     let mut new_err = 0.0f32;
     let mut out = Vec::new();
     for k in lo..hi {
         let f = level.fan_face[k] as usize;
         for &m in &owned.1[owned.0[f] as usize..owned.0[f + 1] as usize] {
-            old_err += excess(err[m as usize]);
+            let e0 = err[m as usize];
+            old_err += excess(e0);
             let pm = v3(mp[m as usize]);
             let sm = v3(sp[m as usize]);
-            // New owner: the fan face holding its pre-image with v at `to`.
-            let mut best = (f32::NEG_INFINITY, lo);
-            for j in lo..hi {
-                let [a, b] = level.fan[j];
-                let (sa, sb) = (v3(level.pre[a as usize]), v3(level.pre[b as usize]));
-                let score = to_pre
-                    .cross(sa)
-                    .dot(sm)
-                    .min(sa.cross(sb).dot(sm))
-                    .min(sb.cross(to_pre).dot(sm));
-                if score > best.0 {
-                    best = (score, j);
+            // New owner: the fan face holding its pre-image with v at `to`; most stay in
+            // their own face, so it is tried first.
+            let best = if clean && inside(k, sm) > 0.0 {
+                k
+            } else {
+                let mut best = (f32::NEG_INFINITY, lo);
+                for j in lo..hi {
+                    let score = inside(j, sm);
+                    if score > best.0 {
+                        best = (score, j);
+                    }
                 }
-            }
-            let [a, b] = level.fan[best.1];
-            let e1 = point_triangle_distance(
-                pm,
-                to_pos,
-                pos(&level.points[a as usize]),
-                pos(&level.points[b as usize]),
-            );
+                best.1
+            };
+            // `err` may hold an upper bound of the distance where that bound is within tau
+            // (the excess is then exactly zero either way); the bound grows by `moved`.
+            let bound = (e0 + moved) * (1.0 + 1e-5);
+            let e1 = if best == k && bound <= tau {
+                bound
+            } else {
+                let [a, b] = level.fan[best];
+                point_triangle_distance(
+                    pm,
+                    to_pos,
+                    pos(&level.points[a as usize]),
+                    pos(&level.points[b as usize]),
+                )
+            };
             new_err += excess(e1);
-            out.push((m, level.fan_face[best.1], e1));
+            out.push((m, level.fan_face[best], e1));
         }
     }
     (new_err <= old_err).then_some(out)
@@ -1278,7 +1313,14 @@ fn optimize_sphere(
             &mut density,
         );
         let own = level.normals();
+        // The owners by face, rebuilt only after a class that gave a vertex of M another face.
+        let mut owned = None;
+        let mut stale = true;
         for class in &classes {
+            if stale && fidelity.is_some() {
+                owned = Some(by_face(&owner, level.faces.len()));
+                stale = false;
+            }
             // Candidates: DIRS directions in the sphere's tangent plane, and the umbrella target.
             let queries: Vec<Vec4> = class
                 .par_iter()
@@ -1316,7 +1358,6 @@ fn optimize_sphere(
             let fan = &level.fan;
             let density = &density;
             let own = &own;
-            let owned = fidelity.map(|_| by_face(&owner, level.faces.len()));
             let owned = &owned;
             let err_ref = &err;
             let lvl = &*level;
@@ -1372,6 +1413,7 @@ fn optimize_sphere(
                         level.pre[v] = queries[i * (DIRS + 1) + k];
                         level.points[v] = evals[i * (DIRS + 1) + k];
                         for &(m, f, e) in reassigned {
+                            stale |= owner[m as usize] != f;
                             owner[m as usize] = f;
                             err[m as usize] = e;
                         }
