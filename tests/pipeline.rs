@@ -83,6 +83,41 @@ fn check_hierarchy(name: &str, r: &Remeshed) {
     );
 }
 
+/// A mesh far from the origin remeshes as well as the same mesh at the origin (the run
+/// recentres it for the f32 kernels), and the output comes back in the input's coordinates.
+#[test]
+fn a_mesh_far_from_the_origin_keeps_its_accuracy() {
+    let at_origin = shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 3);
+    let shift = glam::DVec3::new(1e5, -2e5, 3e5);
+    let mut far = at_origin.clone();
+    far.positions.iter_mut().for_each(|p| *p += shift);
+    let (a, b) = (run(at_origin, 3), run(far, 3));
+    check_hierarchy("far ellipsoid", &b);
+    let (da, db) = (
+        a.summary.distances.as_ref().unwrap(),
+        b.summary.distances.as_ref().unwrap(),
+    );
+    eprintln!(
+        "Hausdorff at the origin {:.4}%, far {:.4}%",
+        da.hausdorff * 100.0,
+        db.hausdorff * 100.0
+    );
+    assert!(
+        db.hausdorff <= 1.5 * da.hausdorff,
+        "{} vs {}",
+        db.hausdorff,
+        da.hausdorff
+    );
+    assert!(db.rms <= 1.5 * da.rms, "{} vs {}", db.rms, da.rms);
+    let (lo, hi) = b.hierarchy.levels.last().unwrap().bounds();
+    assert!(
+        (0.5 * (lo + hi) - shift).length() < 0.01 * b.input.diagonal(),
+        "output not in the input's frame"
+    );
+    let moved = shrinkwrap::remesh::recentre(&mut b.input.clone());
+    assert!((moved - shift).length() < 1e-6, "recentred by {moved}");
+}
+
 /// The base coordinates of S_m reproduce its connectivity: evaluating the parameterization on
 /// the base mesh's own vertices gives, for vertices that were base vertices, their corner.
 #[test]

@@ -286,6 +286,31 @@ fn inward_mesh_is_flipped_outward() {
     assert!(out.signed_volume() > 0.0);
 }
 
+/// Orientation is decided by the signed volume, which must not cancel away far from the
+/// origin: a small sphere at 3e5 keeps its orientation, and flipped it is turned back.
+#[test]
+fn orientation_is_right_far_from_the_origin() {
+    let shift = glam::DVec3::new(1e5, -2e5, 3e5);
+    let mut m = shrinkwrap::shapes::icosphere(3);
+    m.positions.iter_mut().for_each(|p| *p = *p * 0.5 + shift);
+    let vol = 4.0 / 3.0 * std::f64::consts::PI * 0.125;
+    assert!(
+        (m.signed_volume() - vol).abs() < 0.05 * vol,
+        "{}",
+        m.signed_volume()
+    );
+    let (out, notes) = validate(m.clone()).unwrap();
+    assert_eq!(out.faces, m.faces);
+    assert!(!notes.iter().any(|n| n.contains("inward")), "{notes:?}");
+    for f in &mut m.faces {
+        f.swap(1, 2);
+    }
+    assert!(m.signed_volume() < 0.0);
+    let (out, notes) = validate(m).unwrap();
+    assert!(out.signed_volume() > 0.0);
+    assert!(notes.iter().any(|n| n.contains("inward")), "{notes:?}");
+}
+
 #[test]
 fn unreferenced_vertex_is_dropped() {
     let mut m = tetra();

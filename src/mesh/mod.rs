@@ -56,15 +56,19 @@ impl TriMesh {
         (0..self.faces.len()).map(|f| self.face_area(f)).sum()
     }
 
-    /// Signed volume (positive when the faces point outward).
+    /// Signed volume (positive when the faces point outward). The tetrahedra are taken from
+    /// the bounding-box centre, not the origin: far from the origin the terms are huge and
+    /// cancel (a unit-size mesh at 3e5 from the origin gave the wrong sign).
     pub fn signed_volume(&self) -> f64 {
+        let (lo, hi) = self.bounds();
+        let o = 0.5 * (lo + hi);
         self.faces
             .iter()
             .map(|&[a, b, c]| {
                 let (a, b, c) = (
-                    self.positions[a as usize],
-                    self.positions[b as usize],
-                    self.positions[c as usize],
+                    self.positions[a as usize] - o,
+                    self.positions[b as usize] - o,
+                    self.positions[c as usize] - o,
                 );
                 a.dot(b.cross(c)) / 6.0
             })
