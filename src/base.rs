@@ -8,7 +8,9 @@
 //! too much, split the edges whose two cells have the largest summed area (bisecting both).
 //! S0 = F(C).
 //!
-//! Departures from the paper: several non-adjacent edges are split per round (the paper splits
+//! Departures from the paper: a mesh with fewer than [`MIN_CELL_SAMPLES`] faces is sampled on
+//! sub-triangles of its faces for the cell areas (one sample per face cannot give equal cells
+//! on a coarse mesh); several non-adjacent edges are split per round (the paper splits
 //! one), a relaxation step that would flip a cell of C on the sphere is undone for the
 //! vertices involved, so C stays a valid spherical triangulation, and after each relaxation
 //! C's edges are flipped towards a Delaunay triangulation of its vertices' points on M (the
@@ -172,25 +174,53 @@ fn locate(q: DVec3, start: u32, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 
         .unwrap_or(0) as u32
 }
 
-struct Cells<'a> {
-    /// Sample directions (central projection of the centroid of each triangle of M').
+struct Cells {
+    /// Sample directions on the sphere: the central projection of the centroid of each
+    /// triangle of M', or of each of its k² sub-triangles when M has few faces.
     dirs: Vec<DVec3>,
-    /// Area on M of each sample's triangle.
-    weights: &'a [f64],
+    /// Area on M of each sample's (sub-)triangle.
+    weights: Vec<f64>,
     cell: Vec<u32>,
 }
 
-impl<'a> Cells<'a> {
-    /// One sample per face of M (its centroid on the sphere, weighted by its area on M), all
-    /// in cell 0 until assigned.
-    fn new(mesh: &TriMesh, sphere: &[DVec3], weights: &'a [f64]) -> Self {
-        let dirs: Vec<DVec3> = mesh
+/// At least this many samples of M's area go into the cells: with one per face, a mesh of a
+/// few faces cannot have equal cells (a 12-face cube grew a 128-face base with a cell-area CV
+/// of 0.6).
+pub const MIN_CELL_SAMPLES: usize = 20_000;
+
+impl Cells {
+    /// Samples of M (each face split into k² sub-triangles, k = 1 unless M has fewer than
+    /// [`MIN_CELL_SAMPLES`] faces), each its centroid's point on the sphere weighted by its
+    /// area on M, all in cell 0 until assigned.
+    fn new(mesh: &TriMesh, sphere: &[DVec3]) -> Self {
+        let k = (MIN_CELL_SAMPLES as f64 / mesh.faces.len().max(1) as f64)
+            .sqrt()
+            .ceil()
+            .max(1.0) as usize;
+        let areas = mesh.face_areas();
+        let per = k * k;
+        let (dirs, weights): (Vec<DVec3>, Vec<f64>) = mesh
             .faces
             .par_iter()
-            .map(|&[a, b, c]| {
-                (sphere[a as usize] + sphere[b as usize] + sphere[c as usize]).normalize()
+            .enumerate()
+            .flat_map_iter(|(f, &[a, b, c])| {
+                let (sa, sb, sc) = (sphere[a as usize], sphere[b as usize], sphere[c as usize]);
+                let w = areas[f] / per as f64;
+                // Centroids of the k² sub-triangles, in barycentric thirds of 1/k.
+                let kf = k as f64;
+                (0..k).flat_map(move |i| {
+                    (0..k - i).flat_map(move |j| {
+                        let up = [(3 * i + 1, 3 * j + 1)];
+                        let down = (i + j + 1 < k).then_some((3 * i + 2, 3 * j + 2));
+                        up.into_iter().chain(down).map(move |(u, v)| {
+                            let (u, v) = (u as f64 / (3.0 * kf), v as f64 / (3.0 * kf));
+                            let d = (sa * (1.0 - u - v) + sb * u + sc * v).normalize();
+                            (d, w)
+                        })
+                    })
+                })
             })
-            .collect();
+            .unzip();
         Cells {
             cell: vec![0; dirs.len()],
             dirs,
@@ -232,8 +262,7 @@ pub fn build(
 ) -> BaseMesh {
     let area_m = mesh.area();
     let (mut pts, mut faces) = icosahedron();
-    let weights = mesh.face_areas();
-    let mut cells = Cells::new(mesh, sphere, &weights);
+    let mut cells = Cells::new(mesh, sphere);
     let mut adj = face_adjacency(&faces);
     cells.assign(&pts, &faces, &adj);
     let mut splits = 0;
@@ -678,8 +707,7 @@ pub fn build_sampled(
             break;
         }
     }
-    let weights = mesh.face_areas();
-    let mut cells = Cells::new(mesh, sphere, &weights);
+    let mut cells = Cells::new(mesh, sphere);
     let adj = face_adjacency(&faces);
     cells.assign(&pts, &faces, &adj);
     let cv = coefficient_of_variation(&cells.areas(faces.len()));

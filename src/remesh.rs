@@ -311,8 +311,7 @@ pub fn base_candidates(
 /// Goals before shape: with shape alone, armadillo kept its grown base (level 5: Hausdorff
 /// 1.28%, faces under 5° 143); the sampled one meets the distance goal at the probe level and
 /// now wins (0.45%, 1325 faces under 5°). No choice on the test meshes meets the shape goals
-/// there, and every other choice but fandisk's stayed the same (fandisk, sampled now: 0.61% →
-/// 0.46%, 1st-percentile angle 30.0° → 25.3°, still no face under 5°). Horse keeps its grown
+/// there, and every other choice stayed the same. Horse keeps its grown
 /// base: its sampled one fails the patch-area goal (CV 0.40) as the grown one fails the
 /// distance goal at the probe level, and the grown one is better shaped.
 pub fn choose_base<'a>(

@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use shrinkwrap::base::BaseStrategy;
+use shrinkwrap::base::{BaseOptions, BaseStrategy};
 use shrinkwrap::kernels::CpuKernels;
 use shrinkwrap::metrics::ClosestPoint;
 use shrinkwrap::{Options, Remeshed, TriMesh, mesh::io, shapes};
@@ -116,6 +116,46 @@ fn a_mesh_far_from_the_origin_keeps_its_accuracy() {
     );
     let moved = shrinkwrap::remesh::recentre(&mut b.input.clone());
     assert!((moved - shift).length() < 1e-6, "recentred by {moved}");
+}
+
+/// A mesh of a few faces still gets a small base with equal cells: its faces are sampled
+/// finely enough for the cell areas (one sample per face grew a cube's base to the 128-face
+/// cap with cells far from equal).
+#[test]
+fn a_coarse_mesh_gets_equal_base_cells() {
+    let corners: Vec<glam::DVec3> = (0..8)
+        .map(|i| glam::DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, (i >> 2) as f64))
+        .collect();
+    let faces = vec![
+        [0, 2, 3],
+        [0, 3, 1],
+        [4, 5, 7],
+        [4, 7, 6],
+        [0, 1, 5],
+        [0, 5, 4],
+        [2, 6, 7],
+        [2, 7, 3],
+        [0, 4, 6],
+        [0, 6, 2],
+        [1, 3, 7],
+        [1, 7, 5],
+    ];
+    let cube = TriMesh::new(corners, faces);
+    let r = run_with(cube, 2, BaseStrategy::Grow, None);
+    check_hierarchy("cube", &r);
+    let s = &r.summary;
+    eprintln!(
+        "cube: base {} faces, cell CV {:.3}, patch CV {:.3}",
+        s.base_faces, s.base_cell_area_cv, s.patch_area_cv
+    );
+    let opts = BaseOptions::default();
+    assert!(s.base_faces < opts.max_faces, "grew to {}", s.base_faces);
+    assert!(
+        s.base_cell_area_cv <= opts.cv_target,
+        "{}",
+        s.base_cell_area_cv
+    );
+    assert!(s.patch_area_cv < 0.35, "{}", s.patch_area_cv);
 }
 
 /// The base coordinates of S_m reproduce its connectivity: evaluating the parameterization on
