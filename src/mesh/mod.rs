@@ -116,7 +116,7 @@ impl TriMesh {
 pub struct Topology {
     /// Unique undirected edges (lo, hi), in order of first appearance over the faces.
     pub edges: Vec<[u32; 2]>,
-    /// For face f and corner k, the edge index of the edge (faces[f][k], faces[f][(k+1)%3]).
+    /// For face f and corner k, the edge index of the edge (`faces[f][k]`, `faces[f][(k+1)%3]`).
     pub face_edges: Vec<[u32; 3]>,
     /// CSR offsets of the 1-ring of each vertex: neighbours of v are
     /// `ring[ring_offsets[v]..ring_offsets[v+1]]`.

@@ -81,7 +81,7 @@ pub struct Header {
     pub tangent_bits: u32,
     pub levels: u32,
     pub packet_bytes: usize,
-    /// The bounding box's lower corner; base vertex i sits at origin + q·grid[i].
+    /// The bounding box's lower corner; base vertex i sits at `origin + q·grid[i]`.
     pub origin: DVec3,
     pub step: f64,
     pub base_grid: Vec<[u32; 3]>,

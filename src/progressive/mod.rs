@@ -5,10 +5,10 @@
 //!
 //! - [`predict`]: Loop and modified Butterfly prediction on closed meshes of any valence;
 //! - [`frame`]: the local (tangent, tangent, normal) frame of a coefficient;
-//! - [`format`]: the stream layout (version 1, docs/STREAM.md);
-//! - [`encode`] / [`decode`]: sender and receiver, sharing one reconstruction step.
+//! - [`mod@format`]: the stream layout (version 1, docs/STREAM.md);
+//! - [`mod@encode`] / [`mod@decode`]: sender and receiver, sharing one reconstruction step.
 //!
-//! Departures from the paper are listed in [`encode`]'s module docs: the levels sent are S_m's
+//! Departures from the paper are listed in [`mod@encode`]'s module docs: the levels sent are S_m's
 //! own (its first V_k vertices), prediction is closed-loop, and the order is by importance.
 
 pub mod bits;

@@ -2,11 +2,11 @@
 //! is enough): flat shading, the wireframe overlaid, an orthographic camera framed on the
 //! mesh. Faces of a hierarchy level are coloured by their base patch (face f of level k lies in
 //! base patch f >> 2k, README "Nesting"), with a greedy colouring of the base mesh that gives
-//! neighbouring patches different colours. [`sheet`] puts several pictures side by side with
+//! neighbouring patches different colours. [`sheet()`] puts several pictures side by side with
 //! captions, like the paper's figures 6 to 8.
 //!
 //! Stages: [`Camera::fit`] (framing), [`vertices`] (the non-indexed vertex buffer),
-//! [`gpu::Renderer::draw`] (the render pass, shaders/render.wgsl), [`sheet`] and [`write_png`].
+//! [`gpu::Renderer::draw`] (the render pass, shaders/render.wgsl), [`mod@sheet`] and [`write_png`].
 
 pub mod colors;
 pub mod gpu;

@@ -1,9 +1,9 @@
 //! Sphere parameterization (Sect. 6): a bijective map M -> M' onto the unit sphere.
 //!
 //! Method (Praun & Hoppe 2003 style progressive embedding):
-//! 1. [`simplify`]: half-edge collapses (shortest edge first, link condition, no normal flips
+//! 1. `simplify`: half-edge collapses (shortest edge first, link condition, no normal flips
 //!    on M) reduce M to a tetrahedron; the collapse sequence is recorded.
-//! 2. [`embed`]: the tetrahedron is placed on the sphere and the vertex splits are replayed in
+//! 2. `embed`: the tetrahedron is placed on the sphere and the vertex splits are replayed in
 //!    reverse. Each new vertex is placed inside the kernel of its ring (a point close to the
 //!    vertex it splits from, inside the sector it takes over, is always valid), so no face is
 //!    ever inverted. Every move afterwards is accepted only when all faces of the moved vertex
