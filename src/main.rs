@@ -836,12 +836,15 @@ fn print_summary(result: &Remeshed, output: &Path) {
     for n in &s.notes {
         eprintln!("note: {n}");
     }
-    let how = match (s.base_strategy, s.base_candidates.len()) {
+    let mut how = match (s.base_strategy, s.base_candidates.len()) {
         (BaseStrategy::Grow, 0) => "grown".to_string(),
         (BaseStrategy::Grow, n) => format!("grown, best of {n} candidates"),
         (_, 0) => "sampled".to_string(),
         (_, n) => format!("sampled, best of {n} candidates"),
     };
+    if s.base_pinned {
+        how += ", vertices pinned";
+    }
     eprintln!(
         "input {} vertices / {} faces -> base {} faces ({how}) -> level {}: {} vertices / {} faces ({})",
         s.input_vertices,

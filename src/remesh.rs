@@ -48,6 +48,8 @@ pub struct Summary {
     pub base_strategy: BaseStrategy,
     /// The candidates measured when the base was chosen (empty when there was one).
     pub base_candidates: Vec<BaseCandidate>,
+    /// S0's vertices were kept where the base stage put them, on every level.
+    pub base_pinned: bool,
     pub base_splits: usize,
     /// Coefficient of variation of the base cells' areas on M, at the end of the base stage.
     pub base_cell_area_cv: f64,
@@ -147,6 +149,7 @@ pub fn remesh(
     let (mut wrapping, base, base_strategy, base_candidates) =
         choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
     timings.base_choice = t.elapsed().as_secs_f64();
+    let base_pinned = wrapping.opts.pin_base;
 
     let t = Instant::now();
     wrapping.advance_to(wrapping.opts.levels, progress);
@@ -180,6 +183,7 @@ pub fn remesh(
         base_faces: base.faces.len(),
         base_strategy,
         base_candidates,
+        base_pinned,
         base_splits: base.splits,
         base_cell_area_cv: base.cell_area_cv,
         patch_area_cv,
@@ -231,6 +235,8 @@ pub fn recentre(mesh: &mut TriMesh) -> glam::DVec3 {
 pub struct BaseCandidate {
     pub strategy: BaseStrategy,
     pub base_faces: usize,
+    /// S0's vertices kept where the base stage put them (`WrapOptions::pin_base`).
+    pub pinned: bool,
     pub probe_level: u32,
     /// 1st-percentile minimum angle at the probe level, degrees.
     pub p1_deg: f64,
@@ -314,6 +320,11 @@ pub fn base_candidates(
 /// there, and every other choice stayed the same. Horse keeps its grown
 /// base: its sampled one fails the patch-area goal (CV 0.40) as the grown one fails the
 /// distance goal at the probe level, and the grown one is better shaped.
+///
+/// A winner that misses the patch-area goal is probed once more with S0's vertices pinned
+/// (`WrapOptions::pin_base`), and the pinned run wins if it is eligible, meets as many goals
+/// and has the lower patch-area CV. Of the test meshes only scorpion needs it: level 5,
+/// patch-area CV 0.39 → 0.33, Hausdorff 0.72% → 0.90%, faces under 5° 38075 → 39189.
 pub fn choose_base<'a>(
     mesh: &TriMesh,
     kernels: &'a dyn Kernels,
@@ -332,13 +343,9 @@ pub fn choose_base<'a>(
             Vec::new(),
         ));
     }
-    let mut measured = Vec::new();
-    let mut runs = Vec::new();
-    let count = candidates.len();
     let reference = metrics::ClosestPoint::new(mesh);
-    for (i, (strategy, base)) in candidates.into_iter().enumerate() {
-        progress("choosing the base mesh", i, count);
-        let mut w = Wrapping::new(kernels, surfaces, &base, opts)?;
+    let measure = |strategy: BaseStrategy, base: &BaseMesh, opts: &WrapOptions| {
+        let mut w = Wrapping::new(kernels, surfaces, base, opts)?;
         w.advance_to(probe, &|_, _, _| {});
         let level = w.finest();
         let angles = metrics::angle_stats(level);
@@ -349,9 +356,10 @@ pub fn choose_base<'a>(
         let patch_cv = patch_area_cv(level, base.faces.len());
         let goals_met =
             u32::from(hausdorff <= HAUSDORFF_GOAL) + u32::from(patch_cv <= PATCH_CV_GOAL);
-        measured.push(BaseCandidate {
+        let c = BaseCandidate {
             strategy,
             base_faces: base.faces.len(),
+            pinned: w.opts.pin_base,
             probe_level: probe,
             p1_deg: angles.p1_deg,
             bad_share,
@@ -361,7 +369,16 @@ pub fn choose_base<'a>(
             goals_met,
             eligible: true,
             chosen: false,
-        });
+        };
+        Ok::<_, Error>((c, w))
+    };
+    let mut measured = Vec::new();
+    let mut runs = Vec::new();
+    let count = candidates.len();
+    for (i, (strategy, base)) in candidates.into_iter().enumerate() {
+        progress("choosing the base mesh", i, count);
+        let (c, w) = measure(strategy, &base, opts)?;
+        measured.push(c);
         runs.push((w, base, strategy));
     }
     let bound = measured[0].hausdorff * HAUSDORFF_SLACK;
@@ -369,7 +386,7 @@ pub fn choose_base<'a>(
         c.eligible = c.hausdorff <= bound;
     }
     measured[0].eligible = true;
-    let best = (0..measured.len())
+    let mut best = (0..measured.len())
         .filter(|&i| measured[i].eligible)
         .max_by(|&a, &b| {
             (measured[a].goals_met.cmp(&measured[b].goals_met))
@@ -377,6 +394,27 @@ pub fn choose_base<'a>(
                 .then(b.cmp(&a))
         })
         .unwrap_or(0);
+    // A winner that misses the patch-area goal is probed again with S0's vertices pinned
+    // where the base put them (its equal-area layout), and the pinned run is kept when it is
+    // eligible, meets as many goals and spreads the patch areas less.
+    if measured[best].patch_cv > PATCH_CV_GOAL && !measured[best].pinned {
+        progress("choosing the base mesh", count, count + 1);
+        let pinned_opts = WrapOptions {
+            pin_base: true,
+            ..opts.clone()
+        };
+        let (strategy, base) = (runs[best].2, runs[best].1.clone());
+        let (mut c, w) = measure(strategy, &base, &pinned_opts)?;
+        c.eligible = c.hausdorff <= bound;
+        let better = c.eligible
+            && c.goals_met >= measured[best].goals_met
+            && c.patch_cv < measured[best].patch_cv;
+        measured.push(c);
+        runs.push((w, base, strategy));
+        if better {
+            best = measured.len() - 1;
+        }
+    }
     measured[best].chosen = true;
     let (w, base, strategy) = runs.swap_remove(best);
     Ok((w, base, strategy, measured))

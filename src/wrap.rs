@@ -104,7 +104,8 @@ pub struct WrapOptions {
     /// Keep the vertices of S0 where the base stage put them (its equal-area layout), on
     /// every level. Lowers the patch-area spread (level 5: knight 0.45 → 0.29, hammer 0.51 →
     /// 0.39, scorpion 0.63 → 0.41) but costs angles where the base layout is poor (hammer:
-    /// faces under 5° 43 → 1621). Default false.
+    /// faces under 5° 43 → 1621). Default false; the base choice (`remesh::choose_base`)
+    /// also probes a winner pinned when it misses the patch-area goal.
     pub pin_base: bool,
     /// Coverage bound of the surface relaxation and the repair, relative to M's diagonal
     /// (our addition). Every vertex of M belongs to the face of S whose sphere pre-image holds

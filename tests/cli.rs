@@ -229,11 +229,13 @@ fn base_flag_chooses_the_base_and_the_report_says_so() {
     assert_eq!(sample["base_faces"], 72);
     let auto = run("auto", &[]);
     let c = auto["base_candidates"].as_array().unwrap();
-    assert_eq!(c.len(), 2);
+    // Grown and sampled, and a pinned probe of the winner when it missed the patch-area goal.
+    assert!(c.len() == 2 || c.len() == 3, "{c:?}");
     let chosen: Vec<_> = c.iter().filter(|x| x["chosen"] == true).collect();
     assert_eq!(chosen.len(), 1);
     assert_eq!(auto["base_strategy"], chosen[0]["strategy"]);
     assert_eq!(auto["base_faces"], chosen[0]["base_faces"]);
+    assert_eq!(auto["base_pinned"], chosen[0]["pinned"]);
 
     // --shape-sweeps reaches the run: the same base, other positions.
     run("swept", &["--base", "grow", "--shape-sweeps", "3"]);

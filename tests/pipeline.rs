@@ -234,6 +234,87 @@ fn every_base_strategy_keeps_the_invariants() {
     );
 }
 
+/// The rule of `--base auto`, checked on what a run reports: the grown and the sampled
+/// candidate, and a pinned probe of the winner exactly when the winner missed the patch-area
+/// goal; eligibility, goals and scores as documented; the chosen one the best by that rule.
+/// Returns the chosen candidate.
+fn check_base_choice(
+    name: &str,
+    s: &shrinkwrap::remesh::Summary,
+) -> shrinkwrap::remesh::BaseCandidate {
+    use shrinkwrap::remesh::{HAUSDORFF_GOAL, HAUSDORFF_SLACK, PATCH_CV_GOAL};
+    let c = &s.base_candidates;
+    assert!(
+        c.len() == 2 || c.len() == 3,
+        "{name}: {} candidates",
+        c.len()
+    );
+    assert_eq!(c[0].strategy, BaseStrategy::Grow, "{name}");
+    assert_eq!(c[1].strategy, BaseStrategy::Sample, "{name}");
+    let bound = c[0].hausdorff * HAUSDORFF_SLACK;
+    for x in c {
+        assert_eq!(
+            x.probe_level,
+            shrinkwrap::remesh::probe_level(s.levels),
+            "{name}"
+        );
+        assert_eq!(
+            x.eligible,
+            std::ptr::eq(x, &c[0]) || x.hausdorff <= bound,
+            "{name}"
+        );
+        assert!((x.shape_score - (x.p1_deg - 100.0 * x.bad_share)).abs() < 1e-12);
+        assert!(x.patch_cv > 0.0 && x.patch_cv.is_finite(), "{name}");
+        let goals =
+            u32::from(x.hausdorff <= HAUSDORFF_GOAL) + u32::from(x.patch_cv <= PATCH_CV_GOAL);
+        assert_eq!(x.goals_met, goals, "{name}");
+    }
+    let key = |x: &shrinkwrap::remesh::BaseCandidate| (x.goals_met, x.shape_score);
+    let first = if c[1].eligible && key(&c[1]) > key(&c[0]) {
+        &c[1]
+    } else {
+        &c[0]
+    };
+    assert!(!c[0].pinned && !c[1].pinned, "{name}");
+    let expected = match c.get(2) {
+        None => {
+            assert!(
+                first.patch_cv <= PATCH_CV_GOAL,
+                "{name}: no pinned probe of {first:?}"
+            );
+            first
+        }
+        Some(p) => {
+            assert!(
+                first.patch_cv > PATCH_CV_GOAL,
+                "{name}: pinned probe of {first:?}"
+            );
+            assert!(p.pinned, "{name}");
+            assert_eq!(
+                (p.strategy, p.base_faces),
+                (first.strategy, first.base_faces),
+                "{name}"
+            );
+            if p.eligible && p.goals_met >= first.goals_met && p.patch_cv < first.patch_cv {
+                p
+            } else {
+                first
+            }
+        }
+    };
+    let chosen: Vec<_> = c.iter().filter(|x| x.chosen).collect();
+    assert_eq!(chosen.len(), 1, "{name}");
+    assert!(
+        std::ptr::eq(chosen[0], expected),
+        "{name}: chose {:?}, rule says {expected:?}",
+        chosen[0]
+    );
+    assert_eq!(s.base_strategy, expected.strategy, "{name}");
+    assert_eq!(s.base_faces, expected.base_faces, "{name}");
+    assert_eq!(s.base_pinned, expected.pinned, "{name}");
+    expected.clone()
+}
+
 /// `auto` measures both candidates at the probe level, keeps, within the distance slack of the
 /// grown base, the one that meets more of the fidelity goals and then the best-shaped, and
 /// carries on from the probe: the result is the same hierarchy, bit for bit, as a run with the
@@ -243,39 +324,15 @@ fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
     let mesh = shapes::demo_shape();
     let auto = run_with(mesh.clone(), 3, BaseStrategy::Auto, None);
     check_hierarchy("demo auto", &auto);
-    let c = &auto.summary.base_candidates;
-    assert_eq!(c.len(), 2, "grown and sampled");
-    assert_eq!(c[0].strategy, BaseStrategy::Grow);
-    assert_eq!(c[1].strategy, BaseStrategy::Sample);
-    let bound = c[0].hausdorff * shrinkwrap::remesh::HAUSDORFF_SLACK;
-    for x in c {
-        assert_eq!(x.probe_level, shrinkwrap::remesh::probe_level(3));
-        assert_eq!(
-            x.eligible,
-            x.strategy == BaseStrategy::Grow || x.hausdorff <= bound
-        );
-        assert!((x.shape_score - (x.p1_deg - 100.0 * x.bad_share)).abs() < 1e-12);
-        assert!(x.patch_cv > 0.0 && x.patch_cv.is_finite());
-        let goals = u32::from(x.hausdorff <= shrinkwrap::remesh::HAUSDORFF_GOAL)
-            + u32::from(x.patch_cv <= shrinkwrap::remesh::PATCH_CV_GOAL);
-        assert_eq!(x.goals_met, goals);
+    let best = check_base_choice("demo", &auto.summary);
+    let mut opts = Options::default();
+    opts.wrap.levels = 3;
+    opts.wrap.pin_base = best.pinned;
+    opts.base.strategy = best.strategy;
+    if best.strategy == BaseStrategy::Sample {
+        opts.base.target_faces = Some(best.base_faces);
     }
-    let chosen: Vec<_> = c.iter().filter(|x| x.chosen).collect();
-    assert_eq!(chosen.len(), 1);
-    let best = chosen[0];
-    assert!(best.eligible);
-    for x in c.iter().filter(|x| x.eligible) {
-        assert!(
-            (best.goals_met, best.shape_score) >= (x.goals_met, x.shape_score),
-            "{best:?} chosen over {x:?}"
-        );
-    }
-    assert_eq!(auto.summary.base_strategy, best.strategy);
-    assert_eq!(auto.summary.base_faces, best.base_faces);
-    let alone = match best.strategy {
-        BaseStrategy::Grow => run_with(mesh, 3, BaseStrategy::Grow, None),
-        _ => run_with(mesh, 3, BaseStrategy::Sample, Some(best.base_faces)),
-    };
+    let alone = shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
     for (k, (a, b)) in auto
         .hierarchy
         .levels
@@ -381,10 +438,17 @@ fn every_real_mesh_remeshes_to_level_5() {
             s.per_level.iter().map(|l| l.domain).collect::<Vec<_>>(),
         );
         check_hierarchy(name, &r);
+        check_base_choice(name, s);
         // Regression bounds, a little looser than the goals (see README "Results": the
         // Hausdorff goal of 1% is met on all eight, horse at 0.99%).
         assert!(d.hausdorff < 0.0115, "{name}: Hausdorff {}", d.hausdorff);
         assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
+        // The patch-area goal (0.35) is met on all eight, scorpion the closest at 0.33.
+        assert!(
+            s.patch_area_cv < 0.36,
+            "{name}: patch-area CV {}",
+            s.patch_area_cv
+        );
         if ["spot.obj", "fandisk.off", "hammer.obj", "igea.ply"].contains(&name) {
             assert!(
                 s.angles.p1_deg > 15.0,
