@@ -8,7 +8,7 @@
 //! too much, split the edges whose two cells have the largest summed area (bisecting both).
 //! S0 = F(C).
 //!
-//! Departures from the paper: a mesh with fewer than [`MIN_CELL_SAMPLES`] faces is sampled on
+//! Departures from the paper: a mesh with fewer than [`COARSE_FACES`] faces is sampled on
 //! sub-triangles of its faces for the cell areas (one sample per face cannot give equal cells
 //! on a coarse mesh); several non-adjacent edges are split per round (the paper splits
 //! one), a relaxation step that would flip a cell of C on the sphere is undone for the
@@ -183,20 +183,29 @@ struct Cells {
     cell: Vec<u32>,
 }
 
-/// At least this many samples of M's area go into the cells: with one per face, a mesh of a
-/// few faces cannot have equal cells (a 12-face cube grew a 128-face base with a cell-area CV
-/// of 0.6).
+/// A mesh with fewer faces than this is sampled on sub-triangles of its faces for the cell
+/// areas: with one sample per face, a mesh of a few faces cannot have equal cells (a 12-face
+/// cube grew a 128-face base with a cell-area CV of 0.6).
+pub const COARSE_FACES: usize = 2_000;
+
+/// The number of samples a coarse mesh (under [`COARSE_FACES`] faces) gets, at least.
+/// Sampling finer meshes too was tried and dropped: at 20,000 samples the 17,152-face demo
+/// shape's grown base relaxed into very unequal cells after its first split (cell-area CV
+/// 0.07 → 1.7) and grew to 128 faces, and its base stage took 5.9 s instead of 0.2 s.
 pub const MIN_CELL_SAMPLES: usize = 20_000;
 
 impl Cells {
     /// Samples of M (each face split into k² sub-triangles, k = 1 unless M has fewer than
-    /// [`MIN_CELL_SAMPLES`] faces), each its centroid's point on the sphere weighted by its
-    /// area on M, all in cell 0 until assigned.
+    /// [`COARSE_FACES`] faces, then enough for [`MIN_CELL_SAMPLES`]), each its centroid's
+    /// point on the sphere weighted by its area on M, all in cell 0 until assigned.
     fn new(mesh: &TriMesh, sphere: &[DVec3]) -> Self {
-        let k = (MIN_CELL_SAMPLES as f64 / mesh.faces.len().max(1) as f64)
-            .sqrt()
-            .ceil()
-            .max(1.0) as usize;
+        let k = if mesh.faces.len() < COARSE_FACES {
+            (MIN_CELL_SAMPLES as f64 / mesh.faces.len().max(1) as f64)
+                .sqrt()
+                .ceil() as usize
+        } else {
+            1
+        };
         let areas = mesh.face_areas();
         let per = k * k;
         let (dirs, weights): (Vec<DVec3>, Vec<f64>) = mesh
