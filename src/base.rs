@@ -56,8 +56,8 @@ pub enum BaseStrategy {
     Sample,
     /// Both: the grown base and a sampled one (of the target size if one is given, else of
     /// the grown one's size but at least [`SAMPLED_FACES`]), each shrink-wrapped to a probe
-    /// level; the better-shaped one is kept unless it is farther from M than the grown one
-    /// (`remesh::choose_base`).
+    /// level; the one meeting more of the fidelity goals, then the better-shaped, is kept,
+    /// unless it is farther from M than the grown one (`remesh::choose_base`).
     #[default]
     Auto,
 }

@@ -177,7 +177,8 @@ struct Common {
     /// How the base mesh is built: `grow` (the paper's: an icosahedron relaxed and split on the
     /// sphere until its cells have near equal area on M), `sample` (farthest-point samples of
     /// M joined on the sphere; 72 faces unless --base-faces), `auto` (both, each shrink-wrapped
-    /// to a probe level; the better-shaped is kept unless it is farther from M).
+    /// to a probe level; the one meeting more of the Hausdorff and patch-area goals, then the
+    /// better-shaped, is kept unless it is farther from M).
     #[arg(long, value_enum, default_value_t = BaseArg::Auto)]
     base: BaseArg,
     /// Sweeps of shape optimisation after each sphere-domain level: better angles for a

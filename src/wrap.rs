@@ -674,6 +674,13 @@ fn place_midpoints(
     (out, frac, edges.len() - good)
 }
 
+/// Orientation of the sphere triangle (a, b, c) about the centre: positive when it is
+/// counter-clockwise seen from outside.
+#[inline]
+fn sphere_orientation(a: Vec3, b: Vec3, c: Vec3) -> f32 {
+    (b - a).cross(c - a).dot(a + b + c)
+}
+
 /// Faces whose orientation on the sphere is reversed, as a list of face indices.
 fn flipped_on_sphere(level: &Level, pre: &[Vec4]) -> Vec<usize> {
     level
@@ -681,12 +688,11 @@ fn flipped_on_sphere(level: &Level, pre: &[Vec4]) -> Vec<usize> {
         .par_iter()
         .enumerate()
         .filter(|(_, f)| {
-            let (a, b, c) = (
+            sphere_orientation(
                 v3(pre[f[0] as usize]),
                 v3(pre[f[1] as usize]),
                 v3(pre[f[2] as usize]),
-            );
-            (b - a).cross(c - a).dot(a + b + c) <= 0.0
+            ) <= 0.0
         })
         .map(|(i, _)| i)
         .collect()
@@ -1120,7 +1126,7 @@ fn coverage_move(
     let clean = (lo..hi).all(|j| {
         let [a, b] = level.fan[j];
         let (sa, sb) = (v3(level.pre[a as usize]), v3(level.pre[b as usize]));
-        (sa - to_pre).cross(sb - to_pre).dot(to_pre + sa + sb) > 0.0
+        sphere_orientation(to_pre, sa, sb) > 0.0
     });
     let mut old_err = 0.0f32;
     let mut new_err = 0.0f32;
@@ -1190,7 +1196,7 @@ fn move_keeps_fan(
         let facing =
             |p: &SurfacePoint, n: Vec3| (pos(pa) - pos(p)).cross(pos(pb) - pos(p)).dot(m + n);
         let (sa, sb) = (v3(pre[a as usize]), v3(pre[b as usize]));
-        let orient = |s: Vec3| (sa - s).cross(sb - s).dot(s + sa + sb);
+        let orient = |s: Vec3| sphere_orientation(s, sa, sb);
         (facing(to, n_to) > 0.0 || facing(from, n_from) <= 0.0)
             && (orient(s_to) > 0.0 || orient(s_from) <= 0.0)
     })

@@ -202,27 +202,11 @@ fn density_is_the_mean_edge_length() {
 
 /// The cube [-1, 1]^3 as 12 outward triangles.
 fn cube() -> TriMesh {
-    let mut positions = Vec::new();
-    for i in 0..8u32 {
-        positions.push(DVec3::new(
-            if i & 1 == 1 { 1.0 } else { -1.0 },
-            if i & 2 == 2 { 1.0 } else { -1.0 },
-            if i & 4 == 4 { 1.0 } else { -1.0 },
-        ));
-    }
-    let quads = [
-        [0, 2, 3, 1], // z = -1
-        [4, 5, 7, 6], // z = +1
-        [0, 1, 5, 4], // y = -1
-        [2, 6, 7, 3], // y = +1
-        [0, 4, 6, 2], // x = -1
-        [1, 3, 7, 5], // x = +1
-    ];
-    let faces = quads
-        .iter()
-        .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
-        .collect();
-    TriMesh::new(positions, faces)
+    let mut m = common::cube();
+    m.positions
+        .iter_mut()
+        .for_each(|p| *p = 2.0 * *p - DVec3::ONE);
+    m
 }
 
 /// The point of `mesh` at `p`, found by brute force over its faces.

@@ -123,25 +123,7 @@ fn a_mesh_far_from_the_origin_keeps_its_accuracy() {
 /// cap with cells far from equal).
 #[test]
 fn a_coarse_mesh_gets_equal_base_cells() {
-    let corners: Vec<glam::DVec3> = (0..8)
-        .map(|i| glam::DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, (i >> 2) as f64))
-        .collect();
-    let faces = vec![
-        [0, 2, 3],
-        [0, 3, 1],
-        [4, 5, 7],
-        [4, 7, 6],
-        [0, 1, 5],
-        [0, 5, 4],
-        [2, 6, 7],
-        [2, 7, 3],
-        [0, 4, 6],
-        [0, 6, 2],
-        [1, 3, 7],
-        [1, 7, 5],
-    ];
-    let cube = TriMesh::new(corners, faces);
-    let r = run_with(cube, 2, BaseStrategy::Grow, None);
+    let r = run_with(cube(), 2, BaseStrategy::Grow, None);
     check_hierarchy("cube", &r);
     let s = &r.summary;
     eprintln!(

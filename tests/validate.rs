@@ -2,6 +2,8 @@
 
 mod common;
 
+use common::cube;
+
 use glam::DVec3;
 use shrinkwrap::mesh::io::read_mesh;
 use shrinkwrap::mesh::validate::validate;
@@ -17,32 +19,6 @@ fn tetra() -> TriMesh {
         ],
         vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
     )
-}
-
-fn cube() -> TriMesh {
-    let mut p = Vec::new();
-    for i in 0..8 {
-        p.push(DVec3::new(
-            (i & 1) as f64,
-            ((i >> 1) & 1) as f64,
-            ((i >> 2) & 1) as f64,
-        ));
-    }
-    // Quads, outward (counter-clockwise seen from outside).
-    let quads = [
-        [0, 2, 3, 1],
-        [4, 5, 7, 6],
-        [0, 1, 5, 4],
-        [2, 6, 7, 3],
-        [0, 4, 6, 2],
-        [1, 3, 7, 5],
-    ];
-    let mut f = Vec::new();
-    for q in quads {
-        f.push([q[0], q[1], q[2]]);
-        f.push([q[0], q[2], q[3]]);
-    }
-    TriMesh::new(p, f)
 }
 
 /// A torus grid of n x m quads, split into triangles.

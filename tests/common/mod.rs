@@ -135,3 +135,25 @@ impl Rng {
 pub fn to4(p: glam::DVec3) -> shrinkwrap::kernels::Vec4 {
     [p.x as f32, p.y as f32, p.z as f32, 0.0]
 }
+
+/// The unit cube [0, 1]^3 as 12 outward triangles (vertex i at (i & 1, i >> 1 & 1, i >> 2 & 1),
+/// each quad split along its first diagonal).
+pub fn cube() -> shrinkwrap::TriMesh {
+    let p = (0..8)
+        .map(|i| glam::DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64))
+        .collect();
+    // Quads, outward (counter-clockwise seen from outside).
+    let quads = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ];
+    let f = quads
+        .iter()
+        .flat_map(|&[a, b, c, d]| [[a, b, c], [a, c, d]])
+        .collect();
+    shrinkwrap::TriMesh::new(p, f)
+}
