@@ -325,6 +325,12 @@ pub fn base_candidates(
 /// (`WrapOptions::pin_base`), and the pinned run wins if it is eligible, meets as many goals
 /// and has the lower patch-area CV. Of the test meshes only scorpion needs it: level 5,
 /// patch-area CV 0.39 → 0.33, Hausdorff 0.72% → 0.90%, faces under 5° 38075 → 39189.
+///
+/// The probes repair the finest level only (`WrapOptions::repair_every_level` off): with the
+/// repair after every level in the probes, knight's sampled base fell out of the Hausdorff
+/// slack and its grown one won (level 5: Hausdorff 1.07%, patch-area CV 0.37), and scorpion
+/// took an unpinned base with CV 0.51. An unpinned winner is wrapped afresh with the options
+/// as given; a pinned one goes on from its probe.
 pub fn choose_base<'a>(
     mesh: &TriMesh,
     kernels: &'a dyn Kernels,
@@ -375,9 +381,13 @@ pub fn choose_base<'a>(
     let mut measured = Vec::new();
     let mut runs = Vec::new();
     let count = candidates.len();
+    let probe_opts = WrapOptions {
+        repair_every_level: false,
+        ..opts.clone()
+    };
     for (i, (strategy, base)) in candidates.into_iter().enumerate() {
         progress("choosing the base mesh", i, count);
-        let (c, w) = measure(strategy, &base, opts)?;
+        let (c, w) = measure(strategy, &base, &probe_opts)?;
         measured.push(c);
         runs.push((w, base, strategy));
     }
@@ -401,7 +411,7 @@ pub fn choose_base<'a>(
         progress("choosing the base mesh", count, count + 1);
         let pinned_opts = WrapOptions {
             pin_base: true,
-            ..opts.clone()
+            ..probe_opts.clone()
         };
         let (strategy, base) = (runs[best].2, runs[best].1.clone());
         let (mut c, w) = measure(strategy, &base, &pinned_opts)?;
@@ -416,7 +426,13 @@ pub fn choose_base<'a>(
         }
     }
     measured[best].chosen = true;
-    let (w, base, strategy) = runs.swap_remove(best);
+    let (mut w, base, strategy) = runs.swap_remove(best);
+    // The probes ran with the repair on the finest level only; wrap the winner afresh with
+    // the repair after every level, unless it won pinned, for its patch areas: the repair
+    // moves the patch boundaries (scorpion, level 5: patch-area CV 0.33 → 0.36).
+    if opts.repair_every_level && !w.opts.pin_base {
+        w = Wrapping::new(kernels, surfaces, &base, opts)?;
+    }
     Ok((w, base, strategy, measured))
 }
 

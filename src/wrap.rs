@@ -29,7 +29,8 @@
 //! holds its pre-image, and the excess over the bound of their distances to their faces may
 //! not grow. A move that fails is retried at half and a quarter of its length. The finest
 //! level ends with a local repair of slivers and folds (shape optimisation in the sphere
-//! domain under the same checks, see [`WrapOptions::repair_sweeps`]).
+//! domain under the same checks, see [`WrapOptions::repair_sweeps`]), the finest one with
+//! moves that remove folded edges as well.
 
 use crate::base::BaseMesh;
 use crate::kernels::{
@@ -80,7 +81,8 @@ pub struct WrapOptions {
     /// kept the membrane on thin protrusions (horse.ply: Hausdorff 6.8% with no limit, 1.9% at
     /// 0.5); with it, a limit of 0.5 changes level-5 results only within noise. Default 0.
     pub surface_leash: f32,
-    /// Sweeps of local repair on the finest level: the sphere-domain shape optimisation, run only
+    /// Sweeps of local repair on the finest level (and on every level, see
+    /// `repair_every_level`): the sphere-domain shape optimisation, run only
     /// on vertices near a face with an angle under `repair_angle` or a folded edge (and their
     /// 1-rings), under the same coverage bound as the surface relaxation. Without the bound it
     /// cost fidelity (armadillo level 5: Hausdorff 2.6% → 3.9%); with it, 30 sweeps at 20°
@@ -89,6 +91,16 @@ pub struct WrapOptions {
     pub repair_sweeps: u32,
     /// See `repair_sweeps`. Default 20°.
     pub repair_angle: f32,
+    /// Run the repair after every level, not only the finest (our addition). Slivers and folds
+    /// are born at the first splits (horse: the share of faces under 5° is the same on levels 1
+    /// to 5), and a later level only subdivides them. Measured at level 5, together with the
+    /// untangling energy and the fold rule of the repair (see `optimize_sphere`), on the
+    /// bases chosen without it: faces under 5° horse 567 → 86, armadillo 1325 → 461, knight
+    /// 2197 → 861; folded edges horse 73 → 5, armadillo 450 → 33, knight 501 → 114; the
+    /// 1st-percentile angle spot 22.0° → 25.3°, hammer 20.5° → 24.9°, fandisk 25.3° → 32.7°.
+    /// The base choice probes without it, and a base that wins pinned keeps going without it
+    /// (see `remesh::choose_base`). Default true.
+    pub repair_every_level: bool,
     /// Weight of a tether, energy `tether · (distance moved / edge length)²`, that ties each
     /// repaired vertex to where the repair found it. Default 0 (off).
     pub repair_tether: f32,
@@ -129,6 +141,7 @@ impl Default for WrapOptions {
             surface_shape: 0.5,
             surface_leash: 0.0,
             repair_sweeps: 30,
+            repair_every_level: true,
             repair_angle: 20.0,
             repair_tether: 0.0,
             switch_fraction: 0.95,
@@ -378,6 +391,7 @@ fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
                 "leash" => o.surface_leash = x as f32,
                 "repair" => o.repair_sweeps = x as u32,
                 "repair_angle" => o.repair_angle = x as f32,
+                "repair_every_level" => o.repair_every_level = x != 0.0,
                 "switch" => o.switch_fraction = x,
                 "fidelity" => o.fidelity = x as f32,
                 "pin" => o.pin_base = x > 0.0,
@@ -547,17 +561,19 @@ impl<'a> Wrapping<'a> {
                 relax_surface(kernels, surfaces, &mut level, opts, steps)
             }
         };
-        if k == opts.levels && opts.repair_sweeps > 0 {
+        if (k == opts.levels || opts.repair_every_level) && opts.repair_sweeps > 0 {
             let mask = repair_mask(&level, opts.repair_angle);
-            let tether = Some(opts.repair_tether);
             optimize_sphere(
                 kernels,
                 surfaces,
                 &mut level,
                 opts.repair_sweeps,
                 Some(&mask),
-                tether,
-                (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
+                MoveRules {
+                    tether: opts.repair_tether,
+                    fidelity: (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
+                    fix_folds: k == opts.levels,
+                },
             );
         }
         self.levels.push(level.mesh());
@@ -596,8 +612,11 @@ fn shape_sweeps(kernels: &dyn Kernels, surfaces: &Surfaces, level: &mut Level, o
         level,
         opts.sphere_shape_sweeps,
         None,
-        None,
-        (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
+        MoveRules {
+            tether: 0.0,
+            fidelity: (opts.fidelity > 0.0).then_some(opts.fidelity * surfaces.diagonal),
+            fix_folds: false,
+        },
     );
 }
 
@@ -1202,12 +1221,67 @@ fn move_keeps_fan(
     })
 }
 
+/// Energy of a face of a vertex's fan that is turned over in its tangent plane (see
+/// [`vertex_energy`]); above any shape energy of faces that are not.
+const TANGLE: f32 = 1e20;
+
+/// Folded edges (unit normals at dot < -1/2) among the edges of the faces around vertex `v`
+/// when it sits at `p`: its own edges and the far edges of its fan.
+fn local_folds(
+    v: usize,
+    p: Vec3,
+    topo: &Topology,
+    fan: &[[u32; 2]],
+    points: &[SurfacePoint],
+) -> usize {
+    let at = |j: u32| {
+        if j as usize == v {
+            p
+        } else {
+            pos(&points[j as usize])
+        }
+    };
+    let normal = |a: u32, b: u32, c: u32| (at(b) - at(a)).cross(at(c) - at(a)).normalize_or_zero();
+    let slots = |j: u32| {
+        &fan[topo.ring_offsets[j as usize] as usize..topo.ring_offsets[j as usize + 1] as usize]
+    };
+    let own = slots(v as u32);
+    let mut folds = 0;
+    for &[x, y] in own {
+        let nf = normal(v as u32, x, y);
+        // Across v–y: the fan face (v, y, z).
+        if let Some(&[_, z]) = own.iter().find(|f| f[0] == y)
+            && nf.dot(normal(v as u32, y, z)) < -0.5
+        {
+            folds += 1;
+        }
+        // Across x–y: the face (y, x, w), which is (x, w, y) in x's fan.
+        if let Some(&[w, _]) = slots(x).iter().find(|f| f[1] == y && f[0] as usize != v)
+            && nf.dot(normal(y, x, w)) < -0.5
+        {
+            folds += 1;
+        }
+    }
+    folds
+}
+
+/// Longest edge from a vertex at `p` to its ring.
+fn longest_edge(p: Vec3, ring: &[u32], points: &[SurfacePoint]) -> f32 {
+    ring.iter()
+        .map(|&j| (pos(&points[j as usize]) - p).length())
+        .fold(0.0, f32::max)
+}
+
 /// Shape quality of the faces around a vertex at `p`, measured in the plane normal to `n`
 /// (the normal of S at the vertex, held fixed while candidates are compared), plus a size
 /// term pulling its edges towards `target` length. Measuring in the tangent plane matters:
 /// in 3D, the faces around the tip of a protrusion grow more regular as the tip is pulled
-/// down, and the optimisation would shave protrusions off. Infinite when a face would turn
-/// over.
+/// down, and the optimisation would shave protrusions off. A face turned over in that plane
+/// costs [`TANGLE`] times one plus its negative area over its squared edge lengths: no move
+/// turns a face of an untangled fan over, and a fan already tangled (folds left by the split
+/// of an earlier level) can untangle step by step, which an infinite energy blocked.
+/// Measured at level 5, with the repair on the finest level only: folded edges armadillo
+/// 450 → 301, knight 501 → 435.
 fn vertex_energy(
     p: Vec3,
     n: Vec3,
@@ -1225,10 +1299,12 @@ fn vertex_energy(
             flat(pos(&points[y as usize]) - p),
         );
         let area2 = a.cross(b).dot(n);
-        if area2 <= 0.0 {
-            return f32::INFINITY;
-        }
         let sum2 = a.length_squared() + (b - a).length_squared() + b.length_squared();
+        if area2 <= 0.0 {
+            // Turned over: a penalty above any shape energy, smaller the less it is turned.
+            e += TANGLE * (1.0 - area2 / sum2.max(f32::MIN_POSITIVE));
+            continue;
+        }
         // 1 for an equilateral triangle, growing without bound as it degenerates.
         e += sum2 * INV_4_SQRT3 / (0.5 * area2);
     }
@@ -1263,22 +1339,38 @@ fn colour_classes(topo: &Topology, n: usize) -> Vec<Vec<u32>> {
     classes
 }
 
+/// What [`optimize_sphere`] weighs and checks besides shape.
+#[derive(Clone, Copy)]
+struct MoveRules {
+    /// Weight of the tether to where the sweeps found each vertex (`repair_tether`).
+    tether: f32,
+    /// The coverage bound (absolute), with the fan checks; `None` moves unchecked.
+    fidelity: Option<f32>,
+    /// Take moves that remove a folded edge even when they cost shape.
+    fix_folds: bool,
+}
+
 /// Shape optimisation in the sphere domain (our addition to Sect. 7): each vertex tries a few
 /// moves of its pre-image — six directions and the weighted umbrella target — evaluates them
 /// through F, and keeps the one that most improves the shape of its faces on M. Colour classes
 /// are processed in turn (Jacobi inside a class, so it maps to one dispatch per class), and
-/// a vertex's step shrinks when nothing improves. Moves are exact points of M and cannot fold
-/// a face, since folds have infinite energy. Returns the number of accepted moves.
+/// a vertex's step shrinks when nothing improves. Moves are exact points of M; they do not
+/// turn a face over in the tangent plane (see [`vertex_energy`]) or add a folded edge
+/// ([`local_folds`]), and with `fix_folds` a move that removes a folded edge is taken even
+/// when it costs shape. Returns the number of accepted moves.
 fn optimize_sphere(
     kernels: &dyn Kernels,
     surfaces: &Surfaces,
     level: &mut Level,
     sweeps: u32,
     only: Option<&[bool]>,
-    tether: Option<f32>,
-    fidelity: Option<f32>,
+    rules: MoveRules,
 ) -> usize {
-    let tether = tether.unwrap_or(0.0);
+    let MoveRules {
+        tether,
+        fidelity,
+        fix_folds,
+    } = rules;
     if sweeps == 0 {
         return 0;
     }
@@ -1386,7 +1478,14 @@ fn optimize_sphere(
                         |p: Vec3| tether * ((p - start[v]).length() / target.max(1e-30)).powi(2);
                     let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target)
                         + tie(pos(here));
-                    let mut better: Vec<(f32, usize)> = (0..=DIRS)
+                    let folds0 = local_folds(v, pos(here), topo, fan, points);
+                    let longest0 = longest_edge(pos(here), ring, points);
+                    // A candidate is taken if it lowers the energy without adding a folded
+                    // edge, or (on the finest level) if it removes one without turning a face
+                    // over; fewer folds first, then lower energy. Untangling may not stretch
+                    // the fan: a longer edge can bridge a gap of M across which no vertex of M
+                    // is owned (scorpion, level 5: Hausdorff 0.90% → 1.55% without this).
+                    let mut better: Vec<(usize, f32, usize)> = (0..=DIRS)
                         .filter_map(|k| {
                             let c = &evals[i * (DIRS + 1) + k];
                             if c.hit == 0 {
@@ -1394,11 +1493,16 @@ fn optimize_sphere(
                             }
                             let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target)
                                 + tie(pos(c));
-                            (e < e0 * (1.0 - 1e-4)).then_some((e, k))
+                            let f = local_folds(v, pos(c), topo, fan, points);
+                            let stretches =
+                                e0 >= TANGLE && longest_edge(pos(c), ring, points) > longest0;
+                            let improves = e < e0 * (1.0 - 1e-4) && f <= folds0 && !stretches;
+                            let unfolds = fix_folds && f < folds0 && (e < TANGLE || e < e0);
+                            (improves || unfolds).then_some((f, e, k))
                         })
                         .collect();
-                    better.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    better.into_iter().find_map(|(_, k)| {
+                    better.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+                    better.into_iter().find_map(|(_, _, k)| {
                         let c = &evals[i * (DIRS + 1) + k];
                         match (fidelity, owned) {
                             (Some(tau), Some(owned)) => {

@@ -367,6 +367,40 @@ fn sphere_shape_optimisation_keeps_the_invariants_and_helps_angles() {
     );
 }
 
+/// The repair after every level keeps the invariants and leaves the demo shape (a U-bent tube
+/// ending in a thin finger) with fewer slivers and folds than the repair of the finest level
+/// alone, for the same base.
+#[test]
+fn repair_after_every_level_keeps_the_invariants_and_helps_angles() {
+    let mut opts = Options::default();
+    opts.wrap.levels = 4;
+    opts.base.strategy = BaseStrategy::Sample;
+    opts.wrap.repair_every_level = false;
+    let last = shrinkwrap::remesh(shapes::demo_shape(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    opts.wrap.repair_every_level = true;
+    let every =
+        shrinkwrap::remesh(shapes::demo_shape(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    check_hierarchy("demo, repair after every level", &every);
+    let (a, b) = (&last.summary, &every.summary);
+    eprintln!(
+        "demo level 4, repair on the last level / every level: p1 {:.2}° / {:.2}°, under 5° {} / {}, folds {} / {}",
+        a.angles.p1_deg,
+        b.angles.p1_deg,
+        a.angles.below_5deg,
+        b.angles.below_5deg,
+        a.folded_edges,
+        b.folded_edges
+    );
+    assert!(
+        b.angles.p1_deg > a.angles.p1_deg,
+        "1st-percentile angle {} → {}",
+        a.angles.p1_deg,
+        b.angles.p1_deg
+    );
+    assert!(b.angles.below_5deg <= a.angles.below_5deg);
+    assert!(b.folded_edges <= a.folded_edges);
+}
+
 /// The domain of each level is decided by the measured switch criterion: a level moves to the
 /// surface only once enough edge projections agree, and never goes back.
 #[test]
@@ -422,18 +456,35 @@ fn every_real_mesh_remeshes_to_level_5() {
         check_hierarchy(name, &r);
         check_base_choice(name, s);
         // Regression bounds, a little looser than the goals (see README "Results": the
-        // Hausdorff goal of 1% is met on all eight, horse at 0.99%).
+        // Hausdorff goal of 1% is met on all eight, horse at 0.95%).
         assert!(d.hausdorff < 0.0115, "{name}: Hausdorff {}", d.hausdorff);
         assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
-        // The patch-area goal (0.35) is met on all eight, scorpion the closest at 0.33.
+        // The patch-area goal (0.35) is met on all eight, scorpion the closest at 0.32.
         assert!(
             s.patch_area_cv < 0.36,
             "{name}: patch-area CV {}",
             s.patch_area_cv
         );
+        // The meshes with long parts, scorpion aside: the per-level repair keeps slivers
+        // and folds rare (knight 0.66% of faces under 5° and 0.87 folded edges per 1000
+        // faces, armadillo 0.63% and 0.45, horse 0.35% and 0.20; before it knight had 1.7%
+        // and 3.8).
+        if ["decimated-knight.off", "armadillo.obj", "horse.ply"].contains(&name) {
+            let faces = s.output_faces as f64;
+            assert!(
+                (s.angles.below_5deg as f64) < 0.01 * faces,
+                "{name}: {} faces under 5°",
+                s.angles.below_5deg
+            );
+            assert!(
+                (s.folded_edges as f64) < 1.5e-3 * faces,
+                "{name}: {} folded edges",
+                s.folded_edges
+            );
+        }
         if ["spot.obj", "fandisk.off", "hammer.obj", "igea.ply"].contains(&name) {
             assert!(
-                s.angles.p1_deg > 15.0,
+                s.angles.p1_deg > 20.0,
                 "{name}: 1st-percentile angle {}",
                 s.angles.p1_deg
             );
