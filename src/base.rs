@@ -728,3 +728,141 @@ pub fn build_sampled(
         relax_steps: 0,
     })
 }
+
+/// Lengths of the base edges measured on a level `k` wrapped over the base: each base edge is
+/// a chain of 2^k edges of level k, found as the edges between faces of two base patches.
+fn patch_edge_lengths(
+    base_faces: &[[u32; 3]],
+    level: &TriMesh,
+    k: u32,
+) -> HashMap<(u32, u32), f64> {
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    let shift = 2 * k;
+    // The base edge between two adjacent base faces.
+    let mut between: HashMap<(usize, usize), (u32, u32)> = HashMap::new();
+    let mut first: HashMap<(u32, u32), usize> = HashMap::new();
+    for (f, t) in base_faces.iter().enumerate() {
+        for i in 0..3 {
+            let e = key(t[i], t[(i + 1) % 3]);
+            if let Some(g) = first.insert(e, f) {
+                between.insert((g.min(f), g.max(f)), e);
+            }
+        }
+    }
+    let mut len = HashMap::new();
+    let mut seen: HashMap<(u32, u32), usize> = HashMap::new();
+    for (f, t) in level.faces.iter().enumerate() {
+        let p = f >> shift;
+        for i in 0..3 {
+            let e = key(t[i], t[(i + 1) % 3]);
+            if let Some(q) = seen.insert(e, p)
+                && q != p
+                && let Some(&be) = between.get(&(q.min(p), q.max(p)))
+            {
+                let l = (level.positions[e.0 as usize] - level.positions[e.1 as usize]).length();
+                *len.entry(be).or_insert(0.0) += l;
+            }
+        }
+    }
+    len
+}
+
+/// Intrinsic Delaunay flips of a base mesh (our addition), with its edge lengths measured on
+/// a level `k` shrink-wrapped over it: an edge is the curve its patches really share on M, so
+/// a base whose points on M looked Delaunay (`delaunay_flips` measures straight chords) can
+/// still have patches that are long and thin. The edge whose opposite angles, in the
+/// triangles made of these lengths, most exceed π together is flipped first (the new
+/// diagonal's length from laying the two triangles out flat), while the two new faces are
+/// positively oriented on the sphere, the quad is convex and no vertex drops below three
+/// edges. Returns the flipped base and the number of flips, `None` when none was needed.
+pub fn intrinsic_flips(base: &BaseMesh, level: &TriMesh, k: u32) -> Option<(BaseMesh, usize)> {
+    use std::f64::consts::PI;
+    if level.faces.len() != base.faces.len() << (2 * k) {
+        return None;
+    }
+    let key = |a: u32, b: u32| (a.min(b), a.max(b));
+    let mut len = patch_edge_lengths(&base.faces, level, k);
+    // Angle opposite side `opp` of a triangle with the other sides x and y.
+    let angle = |opp: f64, x: f64, y: f64| {
+        ((x * x + y * y - opp * opp) / (2.0 * x * y))
+            .clamp(-1.0, 1.0)
+            .acos()
+    };
+    let s = &base.sphere;
+    let positive = |a: u32, b: u32, c: u32| {
+        let (a, b, c) = (s[a as usize], s[b as usize], s[c as usize]);
+        (b - a).cross(c - a).dot(a + b + c) > 1e-12
+    };
+    let mut faces = base.faces.clone();
+    let mut valence = vec![0usize; s.len()];
+    faces
+        .iter()
+        .flatten()
+        .for_each(|&v| valence[v as usize] += 1);
+    let mut flips = 0;
+    for _ in 0..4 * faces.len() {
+        let mut by_edge: HashMap<(u32, u32), usize> = HashMap::new();
+        for (f, t) in faces.iter().enumerate() {
+            for i in 0..3 {
+                by_edge.insert((t[i], t[(i + 1) % 3]), f);
+            }
+        }
+        let l = |x: u32, y: u32| len.get(&key(x, y)).copied().unwrap_or(0.0);
+        let mut worst: Option<(f64, usize, usize, [u32; 4], f64)> = None;
+        for (f, t) in faces.iter().enumerate() {
+            for i in 0..3 {
+                let (a, b, c) = (t[i], t[(i + 1) % 3], t[(i + 2) % 3]);
+                let Some(&g) = by_edge.get(&(b, a)) else {
+                    continue;
+                };
+                if a > b || valence[a as usize] <= 3 || valence[b as usize] <= 3 {
+                    continue;
+                }
+                let u = faces[g];
+                let d = u[(u.iter().position(|&x| x == a).unwrap_or(0) + 1) % 3];
+                if by_edge.contains_key(&(c, d)) || by_edge.contains_key(&(d, c)) {
+                    continue;
+                }
+                let (ab, bc, ca, ad, db) = (l(a, b), l(b, c), l(c, a), l(a, d), l(d, b));
+                if [ab, bc, ca, ad, db].iter().any(|&x| x <= 0.0) {
+                    continue;
+                }
+                let excess = angle(ab, bc, ca) + angle(ab, ad, db) - PI;
+                let at_a = angle(bc, ab, ca) + angle(db, ab, ad);
+                let at_b = angle(ca, ab, bc) + angle(ad, ab, db);
+                if excess <= 1e-6 || at_a >= PI || at_b >= PI {
+                    continue;
+                }
+                if !positive(a, d, c) || !positive(d, b, c) {
+                    continue;
+                }
+                if worst.is_none_or(|w| excess > w.0) {
+                    let cd = (ca * ca + ad * ad - 2.0 * ca * ad * at_a.cos())
+                        .max(0.0)
+                        .sqrt();
+                    worst = Some((excess, f, g, [a, b, c, d], cd));
+                }
+            }
+        }
+        let Some((_, f, g, [a, b, c, d], cd)) = worst else {
+            break;
+        };
+        faces[f] = [a, d, c];
+        faces[g] = [d, b, c];
+        len.insert(key(c, d), cd);
+        valence[a as usize] -= 1;
+        valence[b as usize] -= 1;
+        valence[c as usize] += 1;
+        valence[d as usize] += 1;
+        flips += 1;
+    }
+    (flips > 0).then(|| {
+        (
+            BaseMesh {
+                faces,
+                ..base.clone()
+            },
+            flips,
+        )
+    })
+}

@@ -843,8 +843,14 @@ fn print_summary(result: &Remeshed, output: &Path) {
         (_, 0) => "sampled".to_string(),
         (_, n) => format!("sampled, best of {n} candidates"),
     };
+    if s.base_flips > 0 {
+        how += &format!(", {} intrinsic flips", s.base_flips);
+    }
     if s.base_pinned {
         how += ", vertices pinned";
+    }
+    if !s.repair_every_level {
+        how += ", repair on the finest level only";
     }
     eprintln!(
         "input {} vertices / {} faces -> base {} faces ({how}) -> level {}: {} vertices / {} faces ({})",

@@ -50,6 +50,15 @@ pub struct Summary {
     pub base_candidates: Vec<BaseCandidate>,
     /// S0's vertices were kept where the base stage put them, on every level.
     pub base_pinned: bool,
+    /// Intrinsic Delaunay flips applied to the chosen base ([`base::intrinsic_flips`]).
+    pub base_flips: usize,
+    /// The repair of slivers and folds ran after every level
+    /// (`WrapOptions::repair_every_level`), not only on the finest.
+    pub repair_every_level: bool,
+    /// The chosen base probed with the repair after every level, when there was a choice
+    /// and the option was on; the repair is kept on every level if this meets as many
+    /// fidelity goals as the chosen candidate's probe.
+    pub repair_probe: Option<BaseCandidate>,
     pub base_splits: usize,
     /// Coefficient of variation of the base cells' areas on M, at the end of the base stage.
     pub base_cell_area_cv: f64,
@@ -146,10 +155,20 @@ pub fn remesh(
     timings.base_mesh = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let (mut wrapping, base, base_strategy, base_candidates) =
-        choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
+    let BaseChoice {
+        mut wrapping,
+        base,
+        strategy: base_strategy,
+        candidates: base_candidates,
+        repair_probe,
+    } = choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
     timings.base_choice = t.elapsed().as_secs_f64();
     let base_pinned = wrapping.opts.pin_base;
+    let repair_every_level = wrapping.opts.repair_every_level;
+    let base_flips = base_candidates
+        .iter()
+        .find(|c| c.chosen)
+        .map_or(0, |c| c.flips);
 
     let t = Instant::now();
     wrapping.advance_to(wrapping.opts.levels, progress);
@@ -184,6 +203,9 @@ pub fn remesh(
         base_strategy,
         base_candidates,
         base_pinned,
+        base_flips,
+        repair_every_level,
+        repair_probe,
         base_splits: base.splits,
         base_cell_area_cv: base.cell_area_cv,
         patch_area_cv,
@@ -237,6 +259,9 @@ pub struct BaseCandidate {
     pub base_faces: usize,
     /// S0's vertices kept where the base stage put them (`WrapOptions::pin_base`).
     pub pinned: bool,
+    /// Intrinsic Delaunay flips applied to the built base after a first probe
+    /// ([`base::intrinsic_flips`]); 0 when the base is as built.
+    pub flips: usize,
     pub probe_level: u32,
     /// 1st-percentile minimum angle at the probe level, degrees.
     pub p1_deg: f64,
@@ -263,6 +288,9 @@ pub const HAUSDORFF_SLACK: f64 = 1.1;
 
 /// The Hausdorff distance (relative to M's diagonal) a result should stay within.
 pub const HAUSDORFF_GOAL: f64 = 0.01;
+
+/// The 1st-percentile minimum angle (degrees) a result should reach.
+pub const SHAPE_GOAL_DEG: f64 = 20.0;
 
 /// The coefficient of variation of the base-patch areas a result should stay within.
 pub const PATCH_CV_GOAL: f64 = 0.35;
@@ -309,6 +337,17 @@ pub fn base_candidates(
     }
 }
 
+/// What [`choose_base`] decided, with the winner's loop at its probe level.
+pub struct BaseChoice<'a> {
+    pub wrapping: Wrapping<'a>,
+    pub base: BaseMesh,
+    pub strategy: BaseStrategy,
+    /// Every candidate as measured (empty when there was no choice).
+    pub candidates: Vec<BaseCandidate>,
+    /// The winner probed with the repair after every level (see `Summary::repair_probe`).
+    pub repair_probe: Option<BaseCandidate>,
+}
+
 /// Shrink-wrap every candidate base to the probe level and keep the best among those whose
 /// Hausdorff distance is within [`HAUSDORFF_SLACK`] of the first (grown) candidate's: the one
 /// that meets more of the fidelity goals (`goals_met`), then the highest `shape_score`. The
@@ -323,14 +362,28 @@ pub fn base_candidates(
 ///
 /// A winner that misses the patch-area goal is probed once more with S0's vertices pinned
 /// (`WrapOptions::pin_base`), and the pinned run wins if it is eligible, meets as many goals
-/// and has the lower patch-area CV. Of the test meshes only scorpion needs it: level 5,
-/// patch-area CV 0.39 → 0.33, Hausdorff 0.72% → 0.90%, faces under 5° 38075 → 39189.
+/// and has the lower patch-area CV. Of the test meshes only scorpion needed it: level 5,
+/// patch-area CV 0.39 → 0.33, Hausdorff 0.72% → 0.90%, faces under 5° 38075 → 39189. Since
+/// the intrinsic flips below, scorpion's flipped base meets the patch-area goal unpinned.
+///
+/// Before the choice, a candidate whose probe misses the shape goal ([`SHAPE_GOAL_DEG`]) is
+/// flipped towards an intrinsic Delaunay triangulation of its patches
+/// ([`base::intrinsic_flips`]) and probed again; the flipped base replaces it if it meets as
+/// many goals, has the higher shape score, and its patch-area CV stays within the goal or the
+/// unflipped one's. Level 5: knight's sampled base (17 flips) 1st-percentile angle 5.8° →
+/// 7.1°, faces under 5° 861 → 580, folded edges 114 → 27, Hausdorff 0.94% → 0.98%;
+/// scorpion's grown base (66 flips) no longer needs pinning, and faces under 5° go 41610 →
+/// 26694, folded edges 8016 → 3781, Hausdorff 0.91% → 0.98%. The flipped bases of horse
+/// and armadillo are refused (patch-area CV 0.40 → 0.42; Hausdorff at the probe level 0.83%
+/// → 1.14%), and fandisk, spot and igea meet the shape goal at the probe.
 ///
 /// The probes repair the finest level only (`WrapOptions::repair_every_level` off): with the
 /// repair after every level in the probes, knight's sampled base fell out of the Hausdorff
-/// slack and its grown one won (level 5: Hausdorff 1.07%, patch-area CV 0.37), and scorpion
-/// took an unpinned base with CV 0.51. An unpinned winner is wrapped afresh with the options
-/// as given; a pinned one goes on from its probe.
+/// slack and its grown one won (level 5: Hausdorff 1.07%, patch-area CV 0.37). The winner is
+/// then probed once more with the repair after every level, and that run goes on if it meets
+/// as many goals; otherwise the winner's own probe goes on. On the test meshes only scorpion
+/// keeps the repair on the finest level only: the repair moves patch boundaries, and its
+/// patch-area CV at the probe level was 0.36 with it.
 pub fn choose_base<'a>(
     mesh: &TriMesh,
     kernels: &'a dyn Kernels,
@@ -338,16 +391,17 @@ pub fn choose_base<'a>(
     candidates: Vec<(BaseStrategy, BaseMesh)>,
     opts: &WrapOptions,
     progress: Progress,
-) -> Result<(Wrapping<'a>, BaseMesh, BaseStrategy, Vec<BaseCandidate>)> {
+) -> Result<BaseChoice<'a>> {
     let probe = probe_level(opts.levels);
     if candidates.len() == 1 || probe == 0 {
         let (strategy, base) = candidates.into_iter().next().expect("one candidate");
-        return Ok((
-            Wrapping::new(kernels, surfaces, &base, opts)?,
+        return Ok(BaseChoice {
+            wrapping: Wrapping::new(kernels, surfaces, &base, opts)?,
             base,
             strategy,
-            Vec::new(),
-        ));
+            candidates: Vec::new(),
+            repair_probe: None,
+        });
     }
     let reference = metrics::ClosestPoint::new(mesh);
     let measure = |strategy: BaseStrategy, base: &BaseMesh, opts: &WrapOptions| {
@@ -366,6 +420,7 @@ pub fn choose_base<'a>(
             strategy,
             base_faces: base.faces.len(),
             pinned: w.opts.pin_base,
+            flips: 0,
             probe_level: probe,
             p1_deg: angles.p1_deg,
             bad_share,
@@ -390,6 +445,29 @@ pub fn choose_base<'a>(
         let (c, w) = measure(strategy, &base, &probe_opts)?;
         measured.push(c);
         runs.push((w, base, strategy));
+    }
+    // A candidate that misses the shape goal at the probe level is flipped towards an
+    // intrinsic Delaunay triangulation of its patches and probed again; the flipped base takes
+    // its place if it meets as many goals, is better shaped and keeps its patch areas within
+    // the goal or the unflipped spread.
+    for i in 0..count {
+        if measured[i].p1_deg >= SHAPE_GOAL_DEG {
+            continue;
+        }
+        let Some((flipped, flips)) = base::intrinsic_flips(&runs[i].1, runs[i].0.finest(), probe)
+        else {
+            continue;
+        };
+        let (mut c, w) = measure(runs[i].2, &flipped, &probe_opts)?;
+        let old = &measured[i];
+        if c.goals_met >= old.goals_met
+            && c.shape_score > old.shape_score
+            && c.patch_cv <= old.patch_cv.max(PATCH_CV_GOAL)
+        {
+            c.flips = flips;
+            measured[i] = c;
+            runs[i] = (w, flipped, runs[i].2);
+        }
     }
     let bound = measured[0].hausdorff * HAUSDORFF_SLACK;
     for c in measured.iter_mut() {
@@ -427,13 +505,31 @@ pub fn choose_base<'a>(
     }
     measured[best].chosen = true;
     let (mut w, base, strategy) = runs.swap_remove(best);
-    // The probes ran with the repair on the finest level only; wrap the winner afresh with
-    // the repair after every level, unless it won pinned, for its patch areas: the repair
-    // moves the patch boundaries (scorpion, level 5: patch-area CV 0.33 → 0.36).
-    if opts.repair_every_level && !w.opts.pin_base {
-        w = Wrapping::new(kernels, surfaces, &base, opts)?;
+    // The probes ran with the repair on the finest level only. The winner is probed once
+    // more with the repair after every level, which goes on if it meets as many goals: the
+    // repair moves patch boundaries, and on scorpion it cost the patch-area goal.
+    let mut repair_probe = None;
+    if opts.repair_every_level {
+        let every = WrapOptions {
+            pin_base: w.opts.pin_base,
+            ..opts.clone()
+        };
+        progress("choosing the base mesh", count + 1, count + 2);
+        let (mut c, w2) = measure(strategy, &base, &every)?;
+        c.flips = measured[best].flips;
+        c.eligible = c.hausdorff <= bound;
+        if c.goals_met >= measured[best].goals_met {
+            w = w2;
+        }
+        repair_probe = Some(c);
     }
-    Ok((w, base, strategy, measured))
+    Ok(BaseChoice {
+        wrapping: w,
+        base,
+        strategy,
+        candidates: measured,
+        repair_probe,
+    })
 }
 
 /// Coefficient of variation of the areas of the base patches of a level (faces 4^k·i ..

@@ -151,3 +151,52 @@ fn sampled_base_is_valid_on_the_sphere() {
         }
     }
 }
+
+/// Intrinsic Delaunay flips of a sampled base, measured on the demo shape (a U-bent tube
+/// ending in a thin finger) wrapped to level 2 over it: the flipped base keeps its vertices
+/// and face count, stays a closed, consistently oriented triangulation of the sphere with
+/// every face positive there and every vertex on at least three edges, and wraps again.
+#[test]
+fn intrinsic_flips_keep_a_valid_base() {
+    use shrinkwrap::kernels::CpuKernels;
+    use shrinkwrap::wrap::{Surfaces, WrapOptions, Wrapping};
+    let mesh = shapes::demo_shape();
+    let map = sphere::parameterize(&mesh).unwrap();
+    let surfaces = Surfaces::new(&mesh, &map.points);
+    let built = base::build_sampled(&mesh, &map.points, 72, &BaseOptions::default()).unwrap();
+    let opts = WrapOptions {
+        levels: 2,
+        ..WrapOptions::default()
+    };
+    let mut w = Wrapping::new(&CpuKernels, &surfaces, &built, &opts).unwrap();
+    w.advance_to(2, &|_, _, _| {});
+    let (flipped, flips) =
+        base::intrinsic_flips(&built, w.finest(), 2).expect("the demo's sampled base needs flips");
+    eprintln!("demo, 72-face sampled base: {flips} intrinsic flips");
+    assert!(flips > 0);
+    assert_eq!(flipped.sphere, built.sphere);
+    assert_eq!(flipped.faces.len(), built.faces.len());
+    assert_ne!(flipped.faces, built.faces);
+    assert!(closed_and_oriented(&flipped.faces));
+    assert_eq!(euler(flipped.sphere.len(), &flipped.faces), 2);
+    let mut valence = vec![0; flipped.sphere.len()];
+    for f in &flipped.faces {
+        let [a, b, c] = f.map(|v| flipped.sphere[v as usize]);
+        assert!(
+            (b - a).cross(c - a).dot(a + b + c) > 0.0,
+            "face {f:?} turned on the sphere"
+        );
+        for &v in f {
+            valence[v as usize] += 1;
+        }
+    }
+    assert!(
+        valence.iter().all(|&v| v >= 3),
+        "a vertex with fewer than three edges"
+    );
+    // A level that does not descend from this base is refused.
+    assert!(base::intrinsic_flips(&built, w.finest(), 1).is_none());
+    let mut again = Wrapping::new(&CpuKernels, &surfaces, &flipped, &opts).unwrap();
+    again.advance_to(2, &|_, _, _| {});
+    assert_eq!(again.finest().faces.len(), 72 * 16);
+}

@@ -294,6 +294,30 @@ fn check_base_choice(
     assert_eq!(s.base_strategy, expected.strategy, "{name}");
     assert_eq!(s.base_faces, expected.base_faces, "{name}");
     assert_eq!(s.base_pinned, expected.pinned, "{name}");
+    assert_eq!(s.base_flips, expected.flips, "{name}");
+    // The winner probed again with the repair after every level, which is kept when it meets
+    // as many goals.
+    let r = s
+        .repair_probe
+        .as_ref()
+        .unwrap_or_else(|| panic!("{name}: no probe with the repair after every level"));
+    assert_eq!(
+        (r.strategy, r.base_faces, r.pinned, r.flips),
+        (
+            expected.strategy,
+            expected.base_faces,
+            expected.pinned,
+            expected.flips
+        ),
+        "{name}"
+    );
+    let goals = u32::from(r.hausdorff <= HAUSDORFF_GOAL) + u32::from(r.patch_cv <= PATCH_CV_GOAL);
+    assert_eq!(r.goals_met, goals, "{name}");
+    assert_eq!(
+        s.repair_every_level,
+        r.goals_met >= expected.goals_met,
+        "{name}"
+    );
     expected.clone()
 }
 
@@ -307,9 +331,14 @@ fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
     let auto = run_with(mesh.clone(), 3, BaseStrategy::Auto, None);
     check_hierarchy("demo auto", &auto);
     let best = check_base_choice("demo", &auto.summary);
+    assert_eq!(
+        best.flips, 0,
+        "this test compares with a run of the base as built, so it needs a winner without intrinsic flips"
+    );
     let mut opts = Options::default();
     opts.wrap.levels = 3;
     opts.wrap.pin_base = best.pinned;
+    opts.wrap.repair_every_level = auto.summary.repair_every_level;
     opts.base.strategy = best.strategy;
     if best.strategy == BaseStrategy::Sample {
         opts.base.target_faces = Some(best.base_faces);
@@ -456,10 +485,10 @@ fn every_real_mesh_remeshes_to_level_5() {
         check_hierarchy(name, &r);
         check_base_choice(name, s);
         // Regression bounds, a little looser than the goals (see README "Results": the
-        // Hausdorff goal of 1% is met on all eight, horse at 0.95%).
+        // Hausdorff goal of 1% is met on all eight, knight and scorpion at 0.98%).
         assert!(d.hausdorff < 0.0115, "{name}: Hausdorff {}", d.hausdorff);
         assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
-        // The patch-area goal (0.35) is met on all eight, scorpion the closest at 0.32.
+        // The patch-area goal (0.35) is met on all eight, scorpion the closest at 0.33.
         assert!(
             s.patch_area_cv < 0.36,
             "{name}: patch-area CV {}",
@@ -468,7 +497,7 @@ fn every_real_mesh_remeshes_to_level_5() {
         // The meshes with long parts, scorpion aside: the per-level repair keeps slivers
         // and folds rare (knight 0.66% of faces under 5° and 0.87 folded edges per 1000
         // faces, armadillo 0.63% and 0.45, horse 0.35% and 0.20; before it knight had 1.7%
-        // and 3.8).
+        // and 3.8; knight is now at 0.44% and 0.21 with its flipped base).
         if ["decimated-knight.off", "armadillo.obj", "horse.ply"].contains(&name) {
             let faces = s.output_faces as f64;
             assert!(
