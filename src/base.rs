@@ -486,20 +486,27 @@ fn delaunay_flips(pts: &[DVec3], faces: &mut [[u32; 3]], on_m: &[DVec3]) -> usiz
             if !positive(sa, sd, sc) || !positive(sd, sb, sc) {
                 continue;
             }
-            faces[f] = [a, d, c];
-            faces[g] = [d, b, c];
+            flip_edge(&mut faces[..], &mut valence, f, g, [a, b, c, d]);
             by_edge.insert((c, d), f);
             by_edge.insert((d, c), g);
             touched[f] = true;
             touched[g] = true;
-            valence[a as usize] -= 1;
-            valence[b as usize] -= 1;
-            valence[c as usize] += 1;
-            valence[d as usize] += 1;
             flips += 1;
         }
     }
     flips
+}
+
+/// Flip edge a–b of faces `f` = (a, b, c) and `g` = (b, a, d) to c–d: they become (a, d, c)
+/// and (d, b, c), and the valences follow.
+fn flip_edge(faces: &mut [[u32; 3]], valence: &mut [usize], f: usize, g: usize, quad: [u32; 4]) {
+    let [a, b, c, d] = quad;
+    faces[f] = [a, d, c];
+    faces[g] = [d, b, c];
+    valence[a as usize] -= 1;
+    valence[b as usize] -= 1;
+    valence[c as usize] += 1;
+    valence[d as usize] += 1;
 }
 
 fn split_largest(
@@ -740,12 +747,15 @@ fn patch_edge_lengths(
     let shift = 2 * k;
     // The base edge between two adjacent base faces.
     let mut between: HashMap<(usize, usize), (u32, u32)> = HashMap::new();
-    let mut first: HashMap<(u32, u32), usize> = HashMap::new();
-    for (f, t) in base_faces.iter().enumerate() {
+    for (f, (t, adj)) in base_faces
+        .iter()
+        .zip(face_adjacency(base_faces))
+        .enumerate()
+    {
         for i in 0..3 {
-            let e = key(t[i], t[(i + 1) % 3]);
-            if let Some(g) = first.insert(e, f) {
-                between.insert((g.min(f), g.max(f)), e);
+            let g = adj[i] as usize;
+            if g != u32::MAX as usize {
+                between.insert((g.min(f), g.max(f)), key(t[i], t[(i + 1) % 3]));
             }
         }
     }
@@ -847,13 +857,8 @@ pub fn intrinsic_flips(base: &BaseMesh, level: &TriMesh, k: u32) -> Option<(Base
         let Some((_, f, g, [a, b, c, d], cd)) = worst else {
             break;
         };
-        faces[f] = [a, d, c];
-        faces[g] = [d, b, c];
+        flip_edge(&mut faces, &mut valence, f, g, [a, b, c, d]);
         len.insert(key(c, d), cd);
-        valence[a as usize] -= 1;
-        valence[b as usize] -= 1;
-        valence[c as usize] += 1;
-        valence[d as usize] += 1;
         flips += 1;
     }
     (flips > 0).then(|| {

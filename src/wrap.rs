@@ -27,10 +27,10 @@
 //! positively oriented on the sphere, and if it passes the coverage bound
 //! ([`WrapOptions::fidelity`]): every vertex of M is owned by the face of S whose pre-image
 //! holds its pre-image, and the excess over the bound of their distances to their faces may
-//! not grow. A move that fails is retried at half and a quarter of its length. The finest
-//! level ends with a local repair of slivers and folds (shape optimisation in the sphere
-//! domain under the same checks, see [`WrapOptions::repair_sweeps`]), the finest one with
-//! moves that remove folded edges as well.
+//! not grow. A move that fails is retried at half and a quarter of its length. Every level
+//! (by default; the finest always) ends with a local repair of slivers and folds (shape
+//! optimisation in the sphere domain under the same checks, see
+//! [`WrapOptions::repair_sweeps`]), the finest one with moves that remove folded edges as well.
 
 use crate::base::BaseMesh;
 use crate::kernels::{
@@ -98,8 +98,8 @@ pub struct WrapOptions {
     /// bases chosen without it: faces under 5° horse 567 → 86, armadillo 1325 → 461, knight
     /// 2197 → 861; folded edges horse 73 → 5, armadillo 450 → 33, knight 501 → 114; the
     /// 1st-percentile angle spot 22.0° → 25.3°, hammer 20.5° → 24.9°, fandisk 25.3° → 32.7°.
-    /// The base choice probes without it, and a base that wins pinned keeps going without it
-    /// (see `remesh::choose_base`). Default true.
+    /// The base choice probes without it, then probes its winner with it, and keeps it only
+    /// if that probe meets as many fidelity goals (see `remesh::choose_base`). Default true.
     pub repair_every_level: bool,
     /// Weight of a tether, energy `tether · (distance moved / edge length)²`, that ties each
     /// repaired vertex to where the repair found it. Default 0 (off).
@@ -1479,7 +1479,7 @@ fn optimize_sphere(
                     let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target)
                         + tie(pos(here));
                     let folds0 = local_folds(v, pos(here), topo, fan, points);
-                    let longest0 = longest_edge(pos(here), ring, points);
+                    let longest0 = (e0 >= TANGLE).then(|| longest_edge(pos(here), ring, points));
                     // A candidate is taken if it lowers the energy without adding a folded
                     // edge, or (on the finest level) if it removes one without turning a face
                     // over; fewer folds first, then lower energy. Untangling may not stretch
@@ -1495,7 +1495,7 @@ fn optimize_sphere(
                                 + tie(pos(c));
                             let f = local_folds(v, pos(c), topo, fan, points);
                             let stretches =
-                                e0 >= TANGLE && longest_edge(pos(c), ring, points) > longest0;
+                                longest0.is_some_and(|l| longest_edge(pos(c), ring, points) > l);
                             let improves = e < e0 * (1.0 - 1e-4) && f <= folds0 && !stretches;
                             let unfolds = fix_folds && f < folds0 && (e < TANGLE || e < e0);
                             (improves || unfolds).then_some((f, e, k))
