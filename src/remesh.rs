@@ -4,7 +4,7 @@
 use crate::base::{self, BaseMesh, BaseOptions, BaseStrategy};
 use crate::kernels::Kernels;
 use crate::mesh::validate;
-use crate::metrics::{self, AngleStats, Distances};
+use crate::metrics::{self, AngleStats, Distances, ThinParts, ThinReport};
 use crate::sphere::{self, Distortion};
 use crate::subdivide::BaseCoord;
 use crate::wrap::{Hierarchy, LevelStats, Progress, Surfaces, WrapOptions, Wrapping};
@@ -71,6 +71,9 @@ pub struct Summary {
     pub angles: AngleStats,
     /// Interior edges of S_m whose faces' normals meet at dot < -0.5.
     pub folded_edges: usize,
+    /// How much of M is a tube thinner than a base patch ([`metrics::thickness`]); absent
+    /// with `skip_metrics`.
+    pub thin_parts: Option<ThinReport>,
     pub backend: String,
     pub per_level: Vec<LevelStats>,
     pub seconds: Timings,
@@ -182,6 +185,11 @@ pub fn remesh(
     let angles = metrics::angle_stats(finest);
     let folded_edges = metrics::folded_edges(finest, -0.5);
     let patch_area_cv = patch_area_cv(finest, base.faces.len());
+    let thin_parts = (!opts.skip_metrics)
+        .then(|| ThinParts::measure(&mesh, &surfaces.surface_bvh).report(base.faces.len()));
+    if let Some(hint) = thin_parts.and_then(|t| t.hint(base.faces.len())) {
+        notes.push(hint);
+    }
     timings.metrics = t.elapsed().as_secs_f64();
     let fallbacks: usize = hierarchy
         .stats
@@ -214,6 +222,7 @@ pub fn remesh(
         distances,
         angles,
         folded_edges,
+        thin_parts,
         backend: kernels.name(),
         per_level: hierarchy.stats.clone(),
         seconds: timings,

@@ -5,11 +5,12 @@ use common::Rng;
 
 use glam::DVec3;
 use shrinkwrap::TriMesh;
+use shrinkwrap::kernels::bvh::MeshBvh;
 use shrinkwrap::metrics::{
-    ClosestPoint, DistanceOptions, angle_stats, coefficient_of_variation, folded_edges,
-    surface_distances, surface_distances_with,
+    ClosestPoint, DistanceOptions, ThinParts, angle_stats, coefficient_of_variation,
+    folded_edges, surface_distances, surface_distances_with,
 };
-use shrinkwrap::shapes::{demo_shape, demo_shape_with, icosahedron, icosphere};
+use shrinkwrap::shapes::{demo_shape, demo_shape_with, ellipsoid, icosahedron, icosphere};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -381,4 +382,71 @@ fn vertex_hausdorff_is_a_lower_estimate_close_to_the_full_one() {
         );
         assert!(quick >= 0.8 * full, "quick {quick} far below full {full}");
     }
+}
+
+/// Thin parts (metrics::thickness) of M, through a BVH of its own faces.
+fn thin_parts(m: &TriMesh) -> ThinParts {
+    let verts = m
+        .positions
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+        .collect();
+    ThinParts::measure(m, &MeshBvh::new(verts, &m.faces))
+}
+
+#[test]
+fn shape_diameter_of_a_sphere_and_a_plate() {
+    // A sphere of radius 2: every ray's chord is 4 cos(tilt), so the median is 4 cos 26.6°.
+    let sphere = scaled(&icosphere(4), 2.0);
+    let t = thin_parts(&sphere);
+    let expect = 4.0 * (1.0f64 / 1.25).sqrt();
+    for (f, &d) in t.diameter.iter().enumerate() {
+        assert!((d - expect).abs() < 0.02 * expect, "face {f}: diameter {d}");
+    }
+    assert!(t.wraps.iter().all(|&w| w), "a sphere curves around its thickness");
+    // A flat plate 0.04 thick: away from the rim the median ray crosses it at 26.6°.
+    let plate = ellipsoid(DVec3::new(1.0, 1.0, 0.02), 5);
+    let t = thin_parts(&plate);
+    let mut centre = 0;
+    for f in 0..plate.faces.len() {
+        let [a, b, c] = plate.corners(f);
+        let o = (a + b + c) / 3.0;
+        if o.x.hypot(o.y) < 0.3 {
+            centre += 1;
+            let thick = 2.0 * 0.02 * (1.0 - o.x * o.x - o.y * o.y).sqrt();
+            assert!(
+                (t.diameter[f] - 1.118 * thick).abs() < 0.05 * thick,
+                "face {f}: diameter {} of a plate {thick} thick",
+                t.diameter[f]
+            );
+            assert!(!t.wraps[f], "face {f}: the flat middle of a plate is no tube");
+        }
+    }
+    assert!(centre > 100, "{centre} faces in the middle of the plate");
+}
+
+#[test]
+fn thin_share_finds_tubes_and_falls_with_the_base_size() {
+    // A needle (a prolate ellipsoid 2 long, 0.04 thick): with a 20-face base its middle is
+    // thinner than a patch; with thousands of faces only the tips are.
+    let needle = ellipsoid(DVec3::new(1.0, 0.02, 0.02), 5);
+    let t = thin_parts(&needle);
+    let share = |n| t.share(n);
+    assert!(share(20) > 0.5, "needle at 20 faces: {}", share(20));
+    assert!(share(4000) < 0.05, "needle at 4000 faces: {}", share(4000));
+    let mut last = 1.0;
+    for n in (20..=4000).step_by(98) {
+        assert!(share(n) <= last, "the share grew at {n} faces");
+        last = share(n);
+    }
+    let n = t.faces_for_share(0.01).expect("some base takes the needle under 1%");
+    assert!(n.is_multiple_of(2) && share(n) < 0.01 && share(n - 2) >= 0.01, "{n} faces");
+    assert!(t.report(20).hint(20).is_some(), "a needle is reported");
+    // A sphere and a plate have no thin parts at the default base sizes, and no note.
+    let sphere = thin_parts(&icosphere(4));
+    assert_eq!(sphere.share(20), 0.0);
+    assert_eq!(sphere.faces_for_share(0.01), Some(20));
+    let plate = thin_parts(&ellipsoid(DVec3::new(1.0, 1.0, 0.02), 5));
+    assert!(plate.share(72) < 0.1, "plate: {}", plate.share(72));
+    assert!(plate.report(72).hint(72).is_none() && sphere.report(20).hint(20).is_none());
 }

@@ -6,6 +6,7 @@ use common::*;
 use shrinkwrap::base::{BaseOptions, BaseStrategy};
 use shrinkwrap::kernels::CpuKernels;
 use shrinkwrap::metrics::ClosestPoint;
+use shrinkwrap::metrics::thickness::THIN_SHARE_NOTE;
 use shrinkwrap::{Options, Remeshed, TriMesh, mesh::io, shapes};
 
 fn run(mesh: TriMesh, levels: u32) -> Remeshed {
@@ -372,6 +373,7 @@ fn demo_shape_remeshes_with_bounded_error() {
     );
     assert!(d.hausdorff < 0.012, "Hausdorff {}", d.hausdorff);
     assert!(d.rms < 0.001, "RMS {}", d.rms);
+    check_thin_parts("demo", &r.summary);
 }
 
 /// The optional sphere-domain shape optimisation keeps every invariant, and it improves the
@@ -484,6 +486,7 @@ fn every_real_mesh_remeshes_to_level_5() {
         );
         check_hierarchy(name, &r);
         check_base_choice(name, s);
+        check_thin_parts(name, s);
         // Regression bounds, a little looser than the goals (see README "Results": the
         // Hausdorff goal of 1% is met on all eight, knight and scorpion at 0.98%).
         assert!(d.hausdorff < 0.0115, "{name}: Hausdorff {}", d.hausdorff);
@@ -520,5 +523,31 @@ fn every_real_mesh_remeshes_to_level_5() {
             assert_eq!(s.angles.below_5deg, 0, "{name}: faces under 5°");
             assert_eq!(s.folded_edges, 0, "{name}: folded edges");
         }
+    }
+}
+
+/// The thin-parts figure (metrics::thickness) tells the meshes that meet the shape goals from
+/// those that do not: measured at their chosen bases, spot, fandisk, hammer and igea have
+/// 0.5–2.5% of their area on tubes thinner than a base patch, knight, armadillo, horse and
+/// scorpion 6.8–27%. The note is printed exactly when the share reaches `THIN_SHARE_NOTE`.
+fn check_thin_parts(name: &str, s: &shrinkwrap::remesh::Summary) {
+    let thin = s.thin_parts.expect("measured with the distances");
+    let noted = s.notes.iter().any(|n| n.contains("thinner than a base patch"));
+    eprintln!(
+        "{name}: {:.1}% of the area on tubes thinner than a base patch; under 1% at {:?} base faces",
+        100.0 * thin.area_share,
+        thin.faces_for_1pct
+    );
+    assert_eq!(noted, thin.area_share >= THIN_SHARE_NOTE, "{name}: note");
+    if s.base_faces <= 150 {
+        assert!(thin.area_share_150 <= thin.area_share, "{name}: share at 150 faces");
+    }
+    let shaped = s.angles.p1_deg >= 20.0 && s.angles.below_5deg == 0 && s.folded_edges == 0;
+    if shaped {
+        assert!(!noted, "{name} meets the shape goals, yet is noted as thin");
+    } else {
+        assert!(noted, "{name} misses the shape goals, yet is not noted as thin");
+        let n = thin.faces_for_1pct.unwrap_or(usize::MAX);
+        assert!(n > s.base_faces, "{name}: under 1% already at {n}");
     }
 }

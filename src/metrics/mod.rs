@@ -5,11 +5,13 @@
 //! - [`closest`]: exact closest point on a triangle mesh, accelerated by an obvhs `Bvh2`;
 //! - [`distances`]: two-sided surface distances (Hausdorff, RMS) relative to the reference
 //!   mesh's bounding-box diagonal, from area-proportional samples plus all vertices;
-//! - [`stats`]: per-triangle angle statistics, folded edges, coefficient of variation.
+//! - [`stats`]: per-triangle angle statistics, folded edges, coefficient of variation;
+//! - [`thickness`]: how much of M is a tube thinner than a base patch (why slivers are left).
 
 pub mod closest;
 pub mod distances;
 pub mod stats;
+pub mod thickness;
 
 pub use closest::{ClosestPoint, Hit, closest_point_on_triangle};
 pub use distances::{
@@ -17,3 +19,4 @@ pub use distances::{
     vertex_hausdorff,
 };
 pub use stats::{AngleStats, angle_stats, coefficient_of_variation, folded_edges};
+pub use thickness::{ThinParts, ThinReport};
