@@ -162,6 +162,24 @@ fn elongated_ellipsoid() {
     check("ellipsoid 1:1:20", &m);
 }
 
+/// Ellipsoids of many proportions and resolutions (`shapes::ellipsoid`). One of them (1, 0.1,
+/// 0.1 at 5 subdivisions) failed before `embed::positive` refused edges under 1e-12: an early
+/// split's ring centroid fell on a ring vertex, 2.5e-16 away, and passed the orientation test
+/// by chance; a later split next to it found no valid position.
+#[test]
+fn ellipsoids_of_many_proportions() {
+    for (axes, k) in [
+        (DVec3::new(1.0, 0.1, 0.1), 5),
+        (DVec3::new(1.0, 0.1, 0.1), 4),
+        (DVec3::new(1.0, 0.2, 0.05), 5),
+        (DVec3::new(1.0, 1.0, 0.05), 5),
+        (DVec3::new(1.0, 0.05, 0.05), 4),
+    ] {
+        let m = shrinkwrap::shapes::ellipsoid(axes, k);
+        check(&format!("ellipsoid {axes} k{k}"), &m);
+    }
+}
+
 #[test]
 fn dumbbell() {
     let mut m = icosphere(5);

@@ -15,13 +15,24 @@ use rayon::prelude::*;
 
 /// Orientation of a spherical triangle about the centre: the predicate of `count_flips`, with
 /// a relative margin far above its rounding error, so that the test passes for every rotation
-/// of the corners (`count_flips` sees the faces in their stored corner order).
+/// of the corners (`count_flips` sees the faces in their stored corner order), and no edge
+/// shorter than [`MIN_EDGE`]. Without the last rule a corner that rounding had put on top of
+/// another (2.5e-16 apart, where the direction between them is noise) passed by chance: on
+/// an ellipsoid with axes 1, 0.1, 0.1 (`shapes::ellipsoid`, 5 subdivisions) the ring centroid
+/// of an early split fell on a ring vertex, and a later split found no room beside it.
 #[inline]
 pub(crate) fn positive(a: DVec3, b: DVec3, c: DVec3) -> bool {
     let (ab, ac) = (b - a, c - a);
     let val = ab.cross(ac).dot(a + b + c);
-    val > 0.0 && val * val > 1e-20 * ab.length_squared() * ac.length_squared()
+    let (lb, lc) = (ab.length_squared(), ac.length_squared());
+    val > 0.0
+        && val * val > 1e-20 * lb * lc
+        && lb.min(lc).min((c - b).length_squared()) > MIN_EDGE * MIN_EDGE
 }
+
+/// The shortest edge `positive` accepts between unit vectors (whose coordinates are exact to
+/// about 1e-16).
+pub(crate) const MIN_EDGE: f64 = 1e-12;
 
 /// Tangent frame (e1, e2) at unit x with e1 x e2 = x.
 #[inline]
