@@ -171,6 +171,66 @@ fn hierarchy_invariants_on_generated_shapes() {
     }
 }
 
+/// Random shapes, each turned, scaled (1e-3 to 1e3), moved and with its vertices renumbered,
+/// keep every invariant: bumpy and dented spheres, thin ellipsoids and twisted bent bars. (A
+/// longer run of the same kind, 200 shapes at level 3, found no error; the one input that
+/// had failed was an ellipsoid, now in `tests/sphere.rs`.)
+#[test]
+fn random_shapes_keep_the_invariants() {
+    use glam::{DQuat, DVec3};
+    let mut rng = Rng(0x5EED_0F_5A1E5);
+    for case in 0..9 {
+        let k = 3 + (case % 2) as u32;
+        let mut m = match case % 3 {
+            0 => {
+                let mut m = shapes::icosphere(k);
+                let bumps: Vec<(DVec3, f64, f64)> = (0..1 + case)
+                    .map(|_| (rng.unit(), 1.5 * (rng.next() - 0.3), 0.1 + 0.4 * rng.next()))
+                    .collect();
+                for p in &mut m.positions {
+                    let mut r = 1.0;
+                    for (c, h, w) in &bumps {
+                        let ang = p.normalize().dot(*c).clamp(-1.0, 1.0).acos();
+                        r += h * (-(ang / w).powi(2)).exp();
+                    }
+                    *p *= r.max(0.2);
+                }
+                m
+            }
+            1 => shapes::ellipsoid(
+                DVec3::new(1.0, 0.05 + rng.next(), 0.02 + 0.5 * rng.next()),
+                k,
+            ),
+            _ => {
+                let mut m = shapes::ellipsoid(DVec3::new(1.0, 0.3, 0.15), k);
+                let (twist, bend) = (6.0 * rng.next(), 1.5 * rng.next());
+                for p in &mut m.positions {
+                    let mut r = DQuat::from_rotation_x(twist * p.x) * DVec3::new(0.0, p.y, p.z);
+                    r.y += bend * p.x * p.x;
+                    *p = DVec3::new(p.x, r.y, r.z);
+                }
+                m
+            }
+        };
+        let turn = DQuat::from_axis_angle(rng.unit(), 6.3 * rng.next());
+        let scale = 10f64.powf(6.0 * rng.next() - 3.0);
+        let shift = rng.vec() * 3.0 * scale;
+        let n = m.positions.len();
+        let mut order: Vec<u32> = (0..n as u32).collect();
+        for i in (1..n).rev() {
+            order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+        }
+        let mut positions = vec![DVec3::ZERO; n];
+        for (i, &j) in order.iter().enumerate() {
+            positions[j as usize] = turn * m.positions[i] * scale + shift;
+        }
+        m.faces.iter_mut().for_each(|f| *f = f.map(|v| order[v as usize]));
+        m.positions = positions;
+        let r = run(m, 2);
+        check_hierarchy(&format!("random shape {case}"), &r);
+    }
+}
+
 fn run_with(mesh: TriMesh, levels: u32, strategy: BaseStrategy, faces: Option<usize>) -> Remeshed {
     let mut opts = Options::default();
     opts.wrap.levels = levels;
