@@ -44,6 +44,8 @@ pub struct BatchOptions {
     pub shard: (u64, u64),
     /// Wall-clock limit of one mesh; its child is killed after it. Default: none.
     pub timeout: Option<Duration>,
+    /// Passed on as `--canonical-order`. Default false.
+    pub canonical_order: bool,
 }
 
 impl Default for BatchOptions {
@@ -55,6 +57,7 @@ impl Default for BatchOptions {
             jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
             shard: (0, 1),
             timeout: None,
+            canonical_order: false,
         }
     }
 }
@@ -350,6 +353,9 @@ struct Marker {
     /// Missing in markers written before `--base` existed, when every base was grown.
     #[serde(default = "grown")]
     base: BaseStrategy,
+    /// Missing in markers written before `--canonical-order` existed (it was off).
+    #[serde(default)]
+    canonical_order: bool,
     row: Row,
 }
 
@@ -370,8 +376,13 @@ impl Job<'_> {
                 .and_then(|b| serde_json::from_slice::<Marker>(&b).ok());
             return match marker {
                 Some(m)
-                    if (m.levels, m.base_faces, m.base)
-                        == (self.opts.levels, self.opts.base_faces, self.opts.base) =>
+                    if (m.levels, m.base_faces, m.base, m.canonical_order)
+                        == (
+                            self.opts.levels,
+                            self.opts.base_faces,
+                            self.opts.base,
+                            self.opts.canonical_order,
+                        ) =>
                 {
                     Row {
                         status: "skipped".into(),
@@ -382,12 +393,17 @@ impl Job<'_> {
                 Some(m) => fail(
                     "output_exists",
                     format!(
-                        "{} was converted with --levels {}{} --base {}; remove it (or choose another OUT_DIR) to convert it with these options",
+                        "{} was converted with --levels {}{} --base {}{}; remove it (or choose another OUT_DIR) to convert it with these options",
                         target.display(),
                         m.levels,
                         m.base_faces
                             .map_or(String::new(), |b| format!(" --base-faces {b}")),
-                        m.base.name()
+                        m.base.name(),
+                        if m.canonical_order {
+                            " --canonical-order"
+                        } else {
+                            ""
+                        }
                     ),
                 ),
                 None => fail(
@@ -424,6 +440,7 @@ impl Job<'_> {
                 levels: self.opts.levels,
                 base_faces: self.opts.base_faces,
                 base: self.opts.base,
+                canonical_order: self.opts.canonical_order,
                 row,
             };
             let bytes = serde_json::to_vec_pretty(&marker).expect("a marker serializes");
@@ -482,6 +499,9 @@ impl Job<'_> {
             .stderr(stderr);
         if let Some(b) = self.opts.base_faces {
             cmd.arg("--base-faces").arg(b.to_string());
+        }
+        if self.opts.canonical_order {
+            cmd.arg("--canonical-order");
         }
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             cmd.env("RAYON_NUM_THREADS", self.threads.to_string());

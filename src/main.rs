@@ -66,6 +66,10 @@ enum Command {
         /// Kill a mesh's conversion after this many seconds (status `timeout`).
         #[arg(long, value_name = "SECS")]
         timeout_per_mesh: Option<f64>,
+        /// Pass `--canonical-order` on: each output does not depend on the order of the
+        /// vertices and faces in its input file.
+        #[arg(long)]
+        canonical_order: bool,
         /// No progress bar and no closing line.
         #[arg(short, long)]
         quiet: bool,
@@ -186,6 +190,11 @@ struct Common {
     /// Hausdorff 0.99% → 1.20%). Default 0.
     #[arg(long, value_name = "N", default_value_t = 0)]
     shape_sweeps: u32,
+    /// Renumber the input's vertices and faces by their positions before any work, so that
+    /// the output does not depend on their order in the file (the same shape exported by two
+    /// tools gives the same result).
+    #[arg(long)]
+    canonical_order: bool,
     /// Write a JSON report (counts, timings, distances, angles, flips).
     #[arg(long, value_name = "FILE.json")]
     report: Option<PathBuf>,
@@ -309,12 +318,14 @@ fn run(cli: Cli) -> Result<()> {
             jobs,
             shard,
             timeout_per_mesh,
+            canonical_order,
             quiet,
         } => {
             let mut opts = shrinkwrap::batch::BatchOptions {
                 levels,
                 base_faces,
                 base: base.into(),
+                canonical_order,
                 ..Default::default()
             };
             if let Some(j) = jobs {
@@ -714,6 +725,7 @@ fn run_remesh(
     opts.base.target_faces = common.base_faces;
     opts.base.strategy = common.base.into();
     opts.wrap.sphere_shape_sweeps = common.shape_sweeps;
+    opts.canonical_order = common.canonical_order;
     let bar = Bars::new(!common.quiet && std::io::stderr().is_terminal());
     let progress = |stage: &str, done: usize, total: usize| bar.update(stage, done, total);
     let mut result = shrinkwrap::remesh(mesh, &opts, &*selected.kernels, &progress)?;

@@ -21,6 +21,11 @@ pub struct Options {
     pub base: BaseOptions,
     /// Skip the (sampling) distance measurement in the report. Default false.
     pub skip_metrics: bool,
+    /// Renumber M by its geometry before any work ([`canonical_order`]), so that the result
+    /// does not depend on the order of its vertices and faces in the file. Default false: the
+    /// method is sensitive to small changes of its input, and with a different order the same
+    /// shape gives a different, equally valid result (measured in README "Results").
+    pub canonical_order: bool,
 }
 
 /// Seconds spent in each stage.
@@ -128,6 +133,9 @@ pub fn remesh(
     let input_vertices = mesh.positions.len();
     let input_faces = mesh.faces.len();
     let (mut mesh, mut notes) = validate::validate(mesh)?;
+    if opts.canonical_order {
+        mesh = canonical_order(&mesh);
+    }
     let shift = recentre(&mut mesh);
     timings.validate = t.elapsed().as_secs_f64();
 
@@ -242,6 +250,38 @@ pub fn remesh(
         hierarchy,
         summary,
     })
+}
+
+/// M renumbered in an order that depends on its geometry only: vertices in lexicographic
+/// order of their positions (x, then y, then z; equal positions by their old order), faces
+/// with their smallest vertex first (orientation kept), in lexicographic order of their
+/// corners.
+pub fn canonical_order(mesh: &TriMesh) -> TriMesh {
+    let n = mesh.positions.len();
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.sort_by(|&a, &b| {
+        let (p, q) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+        p.x.total_cmp(&q.x)
+            .then(p.y.total_cmp(&q.y))
+            .then(p.z.total_cmp(&q.z))
+            .then(a.cmp(&b))
+    });
+    let mut new_index = vec![0u32; n];
+    for (i, &v) in order.iter().enumerate() {
+        new_index[v as usize] = i as u32;
+    }
+    let positions = order.iter().map(|&v| mesh.positions[v as usize]).collect();
+    let mut faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let g = f.map(|v| new_index[v as usize]);
+            let k = (0..3).min_by_key(|&k| g[k]).unwrap_or(0);
+            [g[k], g[(k + 1) % 3], g[(k + 2) % 3]]
+        })
+        .collect();
+    faces.sort_unstable();
+    TriMesh::new(positions, faces)
 }
 
 /// Move M's bounding-box centre to the origin when it lies farther from it than the diagonal,

@@ -7,8 +7,8 @@ use glam::DVec3;
 use shrinkwrap::TriMesh;
 use shrinkwrap::kernels::bvh::MeshBvh;
 use shrinkwrap::metrics::{
-    ClosestPoint, DistanceOptions, ThinParts, angle_stats, coefficient_of_variation,
-    folded_edges, surface_distances, surface_distances_with,
+    ClosestPoint, DistanceOptions, ThinParts, angle_stats, coefficient_of_variation, folded_edges,
+    surface_distances, surface_distances_with,
 };
 use shrinkwrap::shapes::{demo_shape, demo_shape_with, ellipsoid, icosahedron, icosphere};
 use std::path::PathBuf;
@@ -403,7 +403,10 @@ fn shape_diameter_of_a_sphere_and_a_plate() {
     for (f, &d) in t.diameter.iter().enumerate() {
         assert!((d - expect).abs() < 0.02 * expect, "face {f}: diameter {d}");
     }
-    assert!(t.wraps.iter().all(|&w| w), "a sphere curves around its thickness");
+    assert!(
+        t.wraps.iter().all(|&w| w),
+        "a sphere curves around its thickness"
+    );
     // A flat plate 0.04 thick: away from the rim the median ray crosses it at 26.6°.
     let plate = ellipsoid(DVec3::new(1.0, 1.0, 0.02), 5);
     let t = thin_parts(&plate);
@@ -419,7 +422,10 @@ fn shape_diameter_of_a_sphere_and_a_plate() {
                 "face {f}: diameter {} of a plate {thick} thick",
                 t.diameter[f]
             );
-            assert!(!t.wraps[f], "face {f}: the flat middle of a plate is no tube");
+            assert!(
+                !t.wraps[f],
+                "face {f}: the flat middle of a plate is no tube"
+            );
         }
     }
     assert!(centre > 100, "{centre} faces in the middle of the plate");
@@ -439,8 +445,13 @@ fn thin_share_finds_tubes_and_falls_with_the_base_size() {
         assert!(share(n) <= last, "the share grew at {n} faces");
         last = share(n);
     }
-    let n = t.faces_for_share(0.01).expect("some base takes the needle under 1%");
-    assert!(n.is_multiple_of(2) && share(n) < 0.01 && share(n - 2) >= 0.01, "{n} faces");
+    let n = t
+        .faces_for_share(0.01)
+        .expect("some base takes the needle under 1%");
+    assert!(
+        n.is_multiple_of(2) && share(n) < 0.01 && share(n - 2) >= 0.01,
+        "{n} faces"
+    );
     assert!(t.report(20).hint(20).is_some(), "a needle is reported");
     // A sphere and a plate have no thin parts at the default base sizes, and no note.
     let sphere = thin_parts(&icosphere(4));

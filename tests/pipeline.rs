@@ -178,7 +178,7 @@ fn hierarchy_invariants_on_generated_shapes() {
 #[test]
 fn random_shapes_keep_the_invariants() {
     use glam::{DQuat, DVec3};
-    let mut rng = Rng(0x5EED_0F_5A1E5);
+    let mut rng = Rng(0x05EE_D0F5_A1E5);
     for case in 0..9 {
         let k = 3 + (case % 2) as u32;
         let mut m = match case % 3 {
@@ -224,11 +224,60 @@ fn random_shapes_keep_the_invariants() {
         for (i, &j) in order.iter().enumerate() {
             positions[j as usize] = turn * m.positions[i] * scale + shift;
         }
-        m.faces.iter_mut().for_each(|f| *f = f.map(|v| order[v as usize]));
+        m.faces
+            .iter_mut()
+            .for_each(|f| *f = f.map(|v| order[v as usize]));
         m.positions = positions;
         let r = run(m, 2);
         check_hierarchy(&format!("random shape {case}"), &r);
     }
+}
+
+/// With `Options::canonical_order`, a renumbered copy of a mesh (vertices permuted, faces
+/// shuffled, corners rotated) gives exactly the same hierarchy as the mesh itself.
+#[test]
+fn canonical_order_makes_the_result_independent_of_the_numbering() {
+    let mesh = shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 3);
+    let mut rng = Rng(0x00C0_FFEE);
+    let n = mesh.positions.len();
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    for i in (1..n).rev() {
+        order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+    }
+    let mut positions = vec![glam::DVec3::ZERO; n];
+    for (i, &j) in order.iter().enumerate() {
+        positions[j as usize] = mesh.positions[i];
+    }
+    let mut faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let mut g = f.map(|v| order[v as usize]);
+            g.rotate_left((rng.next_u64() % 3) as usize);
+            g
+        })
+        .collect();
+    for i in (1..faces.len()).rev() {
+        faces.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
+    }
+    let renumbered = TriMesh::new(positions, faces);
+    let mut opts = Options::default();
+    opts.wrap.levels = 3;
+    opts.canonical_order = true;
+    let go = |m: TriMesh| shrinkwrap::remesh(m, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    let (a, b) = (go(mesh), go(renumbered));
+    check_hierarchy("canonical", &b);
+    for (k, (la, lb)) in a
+        .hierarchy
+        .levels
+        .iter()
+        .zip(&b.hierarchy.levels)
+        .enumerate()
+    {
+        assert_eq!(la.faces, lb.faces, "level {k}: faces");
+        assert_eq!(la.positions, lb.positions, "level {k}: positions");
+    }
+    assert_eq!(a.summary.base_strategy, b.summary.base_strategy);
 }
 
 fn run_with(mesh: TriMesh, levels: u32, strategy: BaseStrategy, faces: Option<usize>) -> Remeshed {
@@ -592,7 +641,10 @@ fn every_real_mesh_remeshes_to_level_5() {
 /// scorpion 6.8–27%. The note is printed exactly when the share reaches `THIN_SHARE_NOTE`.
 fn check_thin_parts(name: &str, s: &shrinkwrap::remesh::Summary) {
     let thin = s.thin_parts.expect("measured with the distances");
-    let noted = s.notes.iter().any(|n| n.contains("thinner than a base patch"));
+    let noted = s
+        .notes
+        .iter()
+        .any(|n| n.contains("thinner than a base patch"));
     eprintln!(
         "{name}: {:.1}% of the area on tubes thinner than a base patch; under 1% at {:?} base faces",
         100.0 * thin.area_share,
@@ -600,13 +652,19 @@ fn check_thin_parts(name: &str, s: &shrinkwrap::remesh::Summary) {
     );
     assert_eq!(noted, thin.area_share >= THIN_SHARE_NOTE, "{name}: note");
     if s.base_faces <= 150 {
-        assert!(thin.area_share_150 <= thin.area_share, "{name}: share at 150 faces");
+        assert!(
+            thin.area_share_150 <= thin.area_share,
+            "{name}: share at 150 faces"
+        );
     }
     let shaped = s.angles.p1_deg >= 20.0 && s.angles.below_5deg == 0 && s.folded_edges == 0;
     if shaped {
         assert!(!noted, "{name} meets the shape goals, yet is noted as thin");
     } else {
-        assert!(noted, "{name} misses the shape goals, yet is not noted as thin");
+        assert!(
+            noted,
+            "{name} misses the shape goals, yet is not noted as thin"
+        );
         let n = thin.faces_for_1pct.unwrap_or(usize::MAX);
         assert!(n > s.base_faces, "{name}: under 1% already at {n}");
     }

@@ -177,7 +177,10 @@ fn largest_curvature(mesh: &TriMesh, normals: &[DVec3], f: usize) -> f64 {
         return 0.0;
     }
     let (u, w) = n.any_orthonormal_pair();
-    let (e1, e2) = (mesh.positions[b] - mesh.positions[a], mesh.positions[c] - mesh.positions[a]);
+    let (e1, e2) = (
+        mesh.positions[b] - mesh.positions[a],
+        mesh.positions[c] - mesh.positions[a],
+    );
     let (d1, d2) = (normals[b] - normals[a], normals[c] - normals[a]);
     // S [e1 e2] = [d1 d2] in (u, w) coordinates.
     let e = glam::DMat2::from_cols(
