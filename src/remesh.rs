@@ -57,6 +57,8 @@ pub struct Summary {
     pub base_pinned: bool,
     /// Intrinsic Delaunay flips applied to the chosen base ([`base::intrinsic_flips`]).
     pub base_flips: usize,
+    /// M was renumbered by its geometry first (`Options::canonical_order`).
+    pub canonical_order: bool,
     /// The repair of slivers and folds ran after every level
     /// (`WrapOptions::repair_every_level`), not only on the finest.
     pub repair_every_level: bool,
@@ -87,7 +89,7 @@ pub struct Summary {
 
 /// The result of a run.
 pub struct Remeshed {
-    /// The validated (possibly repaired) input M.
+    /// The validated (possibly repaired) input M; renumbered with `Options::canonical_order`.
     pub input: TriMesh,
     pub hierarchy: Hierarchy,
     pub summary: Summary,
@@ -135,6 +137,8 @@ pub fn remesh(
     let (mut mesh, mut notes) = validate::validate(mesh)?;
     if opts.canonical_order {
         mesh = canonical_order(&mesh);
+        notes
+            .push("renumbered the input's vertices and faces by position (canonical order)".into());
     }
     let shift = recentre(&mut mesh);
     timings.validate = t.elapsed().as_secs_f64();
@@ -220,6 +224,7 @@ pub fn remesh(
         base_candidates,
         base_pinned,
         base_flips,
+        canonical_order: opts.canonical_order,
         repair_every_level,
         repair_probe,
         base_splits: base.splits,

@@ -103,6 +103,45 @@ fn remesh_writes_obj_and_ply_and_the_hierarchy() {
     }
 }
 
+/// `--canonical-order`: a file and a renumbered copy of it (vertices reversed, faces reversed,
+/// corners rotated) give byte-identical outputs, and the report says the option was on.
+#[test]
+fn canonical_order_flag_gives_the_same_output_for_a_renumbered_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = shrinkwrap::shapes::ellipsoid(glam::DVec3::new(1.5, 1.0, 0.7), 3);
+    let n = mesh.positions.len() as u32;
+    let renumbered = shrinkwrap::TriMesh::new(
+        mesh.positions.iter().rev().copied().collect(),
+        mesh.faces
+            .iter()
+            .rev()
+            .map(|f| [n - 1 - f[1], n - 1 - f[2], n - 1 - f[0]])
+            .collect(),
+    );
+    let mut outputs = Vec::new();
+    for (name, m) in [("a", &mesh), ("b", &renumbered)] {
+        let input = dir.path().join(format!("{name}.obj"));
+        shrinkwrap::mesh::io::write_mesh(&input, m).unwrap();
+        let out = dir.path().join(format!("{name}-out.obj"));
+        let report = dir.path().join(format!("{name}.json"));
+        let st = shrinkwrap()
+            .arg("remesh")
+            .arg(&input)
+            .arg("-o")
+            .arg(&out)
+            .args(["--levels", "2", "-q", "--canonical-order", "--report"])
+            .arg(&report)
+            .status()
+            .unwrap();
+        assert!(st.success());
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        assert_eq!(r["summary"]["canonical_order"], true);
+        outputs.push(std::fs::read(&out).unwrap());
+    }
+    assert!(outputs[0] == outputs[1], "the outputs differ");
+}
+
 /// Every bad mesh: non-zero exit, a message naming the problem, no output file, input untouched.
 #[test]
 fn bad_meshes_fail_cleanly() {
