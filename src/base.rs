@@ -113,6 +113,37 @@ fn det(a: DVec3, b: DVec3, c: DVec3) -> f64 {
     a.dot(b.cross(c))
 }
 
+/// Whether the spherical triangle (a, b, c) is positively oriented about the centre, with the
+/// margin both edge flips of a base use.
+#[inline]
+fn positive_on_sphere(a: DVec3, b: DVec3, c: DVec3) -> bool {
+    (b - a).cross(c - a).dot(a + b + c) > 1e-12
+}
+
+/// The edge from corner `k` of face `f` = (a, b, c) to the next, if a flip may replace it:
+/// the face across it, g = (b, a, d), exists, neither a nor b would drop below three edges,
+/// and c–d is not an edge already. Returns g and the quad [a, b, c, d].
+fn flip_candidate(
+    faces: &[[u32; 3]],
+    by_edge: &HashMap<(u32, u32), usize>,
+    valence: &[usize],
+    f: usize,
+    k: usize,
+) -> Option<(usize, [u32; 4])> {
+    let t = faces[f];
+    let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+    let &g = by_edge.get(&(b, a))?;
+    if valence[a as usize] <= 3 || valence[b as usize] <= 3 {
+        return None;
+    }
+    let u = faces[g];
+    let d = u[(u.iter().position(|&x| x == b).unwrap_or(0) + 2) % 3];
+    if by_edge.contains_key(&(c, d)) || by_edge.contains_key(&(d, c)) {
+        return None;
+    }
+    Some((g, [a, b, c, d]))
+}
+
 /// Face adjacency: `adj[f][k]` is the face across the edge (corner k, corner k+1) of f.
 fn face_adjacency(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
     let mut by_edge = HashMap::with_capacity(faces.len() * 3);
@@ -439,7 +470,6 @@ fn relax_round(
 /// Returns the number of flips.
 fn delaunay_flips(pts: &[DVec3], faces: &mut [[u32; 3]], on_m: &[DVec3]) -> usize {
     let angle = |o: DVec3, p: DVec3, q: DVec3| (p - o).angle_between(q - o);
-    let positive = |a: DVec3, b: DVec3, c: DVec3| (b - a).cross(c - a).dot(a + b + c) > 1e-12;
     let mut flips = 0;
     let mut by_edge: HashMap<(u32, u32), usize> = HashMap::new();
     let mut valence = vec![0usize; pts.len()];
@@ -455,17 +485,10 @@ fn delaunay_flips(pts: &[DVec3], faces: &mut [[u32; 3]], on_m: &[DVec3]) -> usiz
             if touched[f] {
                 break;
             }
-            let t = faces[f];
-            let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
-            let Some(&g) = by_edge.get(&(b, a)) else {
+            let Some((g, [a, b, c, d])) = flip_candidate(faces, &by_edge, &valence, f, k) else {
                 continue;
             };
-            if touched[g] || valence[a as usize] <= 3 || valence[b as usize] <= 3 {
-                continue;
-            }
-            let u = faces[g];
-            let d = u[(u.iter().position(|&x| x == b).unwrap_or(0) + 2) % 3];
-            if by_edge.contains_key(&(c, d)) || by_edge.contains_key(&(d, c)) {
+            if touched[g] {
                 continue;
             }
             let (pa, pb, pc, pd) = (
@@ -483,7 +506,7 @@ fn delaunay_flips(pts: &[DVec3], faces: &mut [[u32; 3]], on_m: &[DVec3]) -> usiz
                 pts[c as usize],
                 pts[d as usize],
             );
-            if !positive(sa, sd, sc) || !positive(sd, sb, sc) {
+            if !positive_on_sphere(sa, sd, sc) || !positive_on_sphere(sd, sb, sc) {
                 continue;
             }
             flip_edge(&mut faces[..], &mut valence, f, g, [a, b, c, d]);
@@ -799,10 +822,8 @@ pub fn intrinsic_flips(base: &BaseMesh, level: &TriMesh, k: u32) -> Option<(Base
             .acos()
     };
     let s = &base.sphere;
-    let positive = |a: u32, b: u32, c: u32| {
-        let (a, b, c) = (s[a as usize], s[b as usize], s[c as usize]);
-        (b - a).cross(c - a).dot(a + b + c) > 1e-12
-    };
+    let positive =
+        |a: u32, b: u32, c: u32| positive_on_sphere(s[a as usize], s[b as usize], s[c as usize]);
     let mut faces = base.faces.clone();
     let mut valence = vec![0usize; s.len()];
     faces
@@ -819,18 +840,13 @@ pub fn intrinsic_flips(base: &BaseMesh, level: &TriMesh, k: u32) -> Option<(Base
         }
         let l = |x: u32, y: u32| len.get(&key(x, y)).copied().unwrap_or(0.0);
         let mut worst: Option<(f64, usize, usize, [u32; 4], f64)> = None;
-        for (f, t) in faces.iter().enumerate() {
+        for f in 0..faces.len() {
             for i in 0..3 {
-                let (a, b, c) = (t[i], t[(i + 1) % 3], t[(i + 2) % 3]);
-                let Some(&g) = by_edge.get(&(b, a)) else {
+                let Some((g, [a, b, c, d])) = flip_candidate(&faces, &by_edge, &valence, f, i)
+                else {
                     continue;
                 };
-                if a > b || valence[a as usize] <= 3 || valence[b as usize] <= 3 {
-                    continue;
-                }
-                let u = faces[g];
-                let d = u[(u.iter().position(|&x| x == a).unwrap_or(0) + 1) % 3];
-                if by_edge.contains_key(&(c, d)) || by_edge.contains_key(&(d, c)) {
+                if a > b {
                     continue;
                 }
                 let (ab, bc, ca, ad, db) = (l(a, b), l(b, c), l(c, a), l(a, d), l(d, b));

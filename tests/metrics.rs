@@ -386,11 +386,7 @@ fn vertex_hausdorff_is_a_lower_estimate_close_to_the_full_one() {
 
 /// Thin parts (metrics::thickness) of M, through a BVH of its own faces.
 fn thin_parts(m: &TriMesh) -> ThinParts {
-    let verts = m
-        .positions
-        .iter()
-        .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-        .collect();
+    let verts = m.positions.iter().map(|&p| common::to4(p)).collect();
     ThinParts::measure(m, &MeshBvh::new(verts, &m.faces))
 }
 

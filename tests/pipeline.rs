@@ -217,9 +217,7 @@ fn random_shapes_keep_the_invariants() {
         let shift = rng.vec() * 3.0 * scale;
         let n = m.positions.len();
         let mut order: Vec<u32> = (0..n as u32).collect();
-        for i in (1..n).rev() {
-            order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
-        }
+        shuffle(&mut order, &mut rng);
         let mut positions = vec![DVec3::ZERO; n];
         for (i, &j) in order.iter().enumerate() {
             positions[j as usize] = turn * m.positions[i] * scale + shift;
@@ -241,9 +239,7 @@ fn canonical_order_makes_the_result_independent_of_the_numbering() {
     let mut rng = Rng(0x00C0_FFEE);
     let n = mesh.positions.len();
     let mut order: Vec<u32> = (0..n as u32).collect();
-    for i in (1..n).rev() {
-        order.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
-    }
+    shuffle(&mut order, &mut rng);
     let mut positions = vec![glam::DVec3::ZERO; n];
     for (i, &j) in order.iter().enumerate() {
         positions[j as usize] = mesh.positions[i];
@@ -257,9 +253,7 @@ fn canonical_order_makes_the_result_independent_of_the_numbering() {
             g
         })
         .collect();
-    for i in (1..faces.len()).rev() {
-        faces.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
-    }
+    shuffle(&mut faces, &mut rng);
     let renumbered = TriMesh::new(positions, faces);
     let mut opts = Options::default();
     opts.wrap.levels = 3;
@@ -267,16 +261,7 @@ fn canonical_order_makes_the_result_independent_of_the_numbering() {
     let go = |m: TriMesh| shrinkwrap::remesh(m, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
     let (a, b) = (go(mesh), go(renumbered));
     check_hierarchy("canonical", &b);
-    for (k, (la, lb)) in a
-        .hierarchy
-        .levels
-        .iter()
-        .zip(&b.hierarchy.levels)
-        .enumerate()
-    {
-        assert_eq!(la.faces, lb.faces, "level {k}: faces");
-        assert_eq!(la.positions, lb.positions, "level {k}: positions");
-    }
+    assert_same_levels(&a, &b);
     assert_eq!(a.summary.base_strategy, b.summary.base_strategy);
 }
 
@@ -454,15 +439,22 @@ fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
         opts.base.target_faces = Some(best.base_faces);
     }
     let alone = shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
-    for (k, (a, b)) in auto
-        .hierarchy
-        .levels
-        .iter()
-        .zip(&alone.hierarchy.levels)
-        .enumerate()
-    {
-        assert_eq!(a.faces, b.faces, "level {k} faces");
-        assert_eq!(a.positions, b.positions, "level {k} positions");
+    assert_same_levels(&auto, &alone);
+}
+
+/// Two runs wrote the same levels, face for face and bit for bit.
+fn assert_same_levels(a: &Remeshed, b: &Remeshed) {
+    let (la, lb) = (&a.hierarchy.levels, &b.hierarchy.levels);
+    for (k, (x, y)) in la.iter().zip(lb).enumerate() {
+        assert_eq!(x.faces, y.faces, "level {k}: faces");
+        assert_eq!(x.positions, y.positions, "level {k}: positions");
+    }
+}
+
+/// Fisher–Yates with the tests' generator.
+fn shuffle<T>(items: &mut [T], rng: &mut Rng) {
+    for i in (1..items.len()).rev() {
+        items.swap(i, (rng.next_u64() % (i as u64 + 1)) as usize);
     }
 }
 
