@@ -30,7 +30,8 @@
 //! not grow. A move that fails is retried at half and a quarter of its length. Every level
 //! (by default; the finest always) ends with a local repair of slivers and folds (shape
 //! optimisation in the sphere domain under the same checks, see
-//! [`WrapOptions::repair_sweeps`]), the finest one with moves that remove folded edges as well.
+//! [`WrapOptions::repair_sweeps`]), the finest one with moves that remove folded edges as well,
+//! and then with vertices snapped onto M's corners and tips ([`snap`]).
 
 use crate::base::BaseMesh;
 use crate::kernels::{
@@ -45,6 +46,8 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::time::Instant;
+
+pub mod snap;
 
 /// Options of the shrink-wrap loop, with documented defaults.
 #[derive(Clone, Debug)]
@@ -119,6 +122,9 @@ pub struct WrapOptions {
     /// faces under 5° 43 → 1621). Default false; the base choice (`remesh::choose_base`)
     /// also probes a winner pinned when it misses the patch-area goal.
     pub pin_base: bool,
+    /// After the finest level, move vertices of S onto the vertices of M they leave farthest
+    /// uncovered: corners, tips (see [`snap`]). Default true.
+    pub snap: bool,
     /// Coverage bound of the surface relaxation and the repair, relative to M's diagonal
     /// (our addition). Every vertex of M belongs to the face of S whose sphere pre-image holds
     /// its own pre-image; a move of a vertex of S is taken only if the sum, over the vertices
@@ -146,6 +152,7 @@ impl Default for WrapOptions {
             repair_tether: 0.0,
             switch_fraction: 0.95,
             pin_base: false,
+            snap: true,
             sphere_fidelity: true,
             fidelity: 0.003,
         }
@@ -176,6 +183,8 @@ pub struct LevelStats {
     /// Relaxation moves, summed over the steps, that fell back (a miss, jump or leash to the
     /// sphere step; a fold to staying put).
     pub relax_fallbacks: usize,
+    /// Vertices moved onto corners and tips of M (the finest level, see [`snap`]).
+    pub snapped: usize,
     pub seconds: f64,
 }
 
@@ -395,6 +404,7 @@ fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
                 "switch" => o.switch_fraction = x,
                 "fidelity" => o.fidelity = x as f32,
                 "pin" => o.pin_base = x > 0.0,
+                "snap" => o.snap = x > 0.0,
                 "sphere_fidelity" => o.sphere_fidelity = x > 0.0,
                 _ => {}
             }
@@ -468,6 +478,7 @@ impl<'a> Wrapping<'a> {
             consistent_fraction: None,
             split_fallbacks: 0,
             relax_fallbacks: 0,
+            snapped: 0,
             seconds: t0.elapsed().as_secs_f64(),
         }];
         Ok(Self {
@@ -576,6 +587,16 @@ impl<'a> Wrapping<'a> {
                 },
             );
         }
+        let snapped = if k == opts.levels && opts.snap && opts.fidelity > 0.0 {
+            snap::salient(
+                kernels,
+                surfaces,
+                &mut level,
+                opts.fidelity * surfaces.diagonal,
+            )
+        } else {
+            0
+        };
         self.levels.push(level.mesh());
         self.stats.push(LevelStats {
             level: k,
@@ -589,6 +610,7 @@ impl<'a> Wrapping<'a> {
                 0
             },
             relax_fallbacks,
+            snapped,
             seconds: t.elapsed().as_secs_f64(),
         });
         self.level = level;
@@ -1218,6 +1240,28 @@ fn move_keeps_fan(
         let orient = |s: Vec3| sphere_orientation(s, sa, sb);
         (facing(to, n_to) > 0.0 || facing(from, n_from) <= 0.0)
             && (orient(s_to) > 0.0 || orient(s_from) <= 0.0)
+    })
+}
+
+/// Whether moving vertex `v` to `to` keeps every face around it positively oriented on the
+/// sphere where it was so before: the sphere half of [`move_keeps_fan`], for the snap
+/// (`snap`), where M's normal is no guide at a corner.
+fn stays_positive_on_sphere(
+    surfaces: &Surfaces,
+    level: &Level,
+    v: usize,
+    to: &SurfacePoint,
+) -> bool {
+    let (lo, hi) = (
+        level.topo.ring_offsets[v] as usize,
+        level.topo.ring_offsets[v + 1] as usize,
+    );
+    let pre = &level.pre;
+    let (s_from, s_to) = (v3(pre[v]), v3(surfaces.pre_image(to)));
+    level.fan[lo..hi].iter().all(|&[a, b]| {
+        let (sa, sb) = (v3(pre[a as usize]), v3(pre[b as usize]));
+        let orient = |s: Vec3| sphere_orientation(s, sa, sb);
+        orient(s_to) > 0.0 || orient(s_from) <= 0.0
     })
 }
 

@@ -661,3 +661,45 @@ fn check_thin_parts(name: &str, s: &shrinkwrap::remesh::Summary) {
         assert!(n > s.base_faces, "{name}: under 1% already at {n}");
     }
 }
+
+/// The finest level is snapped onto M's corners (`wrap::snap`): without it the relaxation
+/// cuts every corner of a cube by about an edge of S, and the Hausdorff distance peaks there.
+#[test]
+fn snapping_puts_vertices_on_the_corners_of_a_cube() {
+    let cube = common::cube();
+    let mut opts = Options::default();
+    opts.wrap.levels = 4;
+    let snapped = shrinkwrap::remesh(cube.clone(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    opts.wrap.snap = false;
+    let plain = shrinkwrap::remesh(cube.clone(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    check_hierarchy("cube, snapped", &snapped);
+    let diag = cube.diagonal();
+    // Distance from each corner of the cube to the nearest vertex of the finest level.
+    let gaps = |r: &Remeshed| -> Vec<f64> {
+        let fine = r.hierarchy.levels.last().unwrap();
+        cube.positions
+            .iter()
+            .map(|c| {
+                let d = fine.positions.iter().map(|p| (*p - *c).length());
+                d.fold(f64::INFINITY, f64::min) / diag
+            })
+            .collect()
+    };
+    let (with, without) = (gaps(&snapped), gaps(&plain));
+    eprintln!("cube level 4, corner gaps (of the diagonal) snapped {with:?}, not {without:?}");
+    assert!(with.iter().all(|&g| g < 1e-6), "corners not hit: {with:?}");
+    assert!(
+        without.iter().any(|&g| g > 1e-3),
+        "no corner was cut: {without:?}"
+    );
+    let last = snapped.hierarchy.stats.last().unwrap();
+    assert!(last.snapped >= 8, "{} snapped", last.snapped);
+    let (a, b) = (&plain.summary, &snapped.summary);
+    let (ha, hb) = (
+        a.distances.as_ref().unwrap().hausdorff,
+        b.distances.as_ref().unwrap().hausdorff,
+    );
+    assert!(hb < ha, "Hausdorff {ha} → {hb}");
+    assert!(b.angles.below_5deg <= a.angles.below_5deg);
+    assert!(b.folded_edges <= a.folded_edges);
+}
