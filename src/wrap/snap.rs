@@ -13,7 +13,8 @@
 //! (`optimize_sphere`, the snapped vertices held), and each connected part of those regions
 //! is kept only if it is no worse shaped than before: no more folded edges, no more angles
 //! under 5°, and a smallest angle of at least [`SNAP_MIN_DEG`] or no smaller than it was.
-//! Otherwise the part is put back as it was.
+//! Otherwise the part is put back as it was, and the next round (of `SNAP_ROUNDS`) tries the
+//! vertices of M still uncovered without the vertices of S whose snap was put back.
 
 use super::{
     Level, MoveRules, Reassigned, Surfaces, by_face, coverage_move, local_folds, locate,
@@ -22,8 +23,10 @@ use super::{
 use crate::kernels::{Kernels, NO_FACE, SurfacePoint};
 use glam::Vec3;
 
-/// The smallest angle (degrees) a snapped part may be left with, unless it was already lower:
-/// the shape goal of the 1st-percentile angle.
+/// The smallest angle (degrees) a snapped part may be left with, unless it was already lower.
+/// Below the 20° shape goal on purpose: the faces around a sharp tip are narrow by nature, and
+/// at 20° most of the repaired parts around knight's tips in a random pose were put back
+/// (angles under 5° are guarded separately).
 pub const SNAP_MIN_DEG: f32 = 10.0;
 
 /// Rounds of snapping: a round after one that put a part back tries the vertices of M still
