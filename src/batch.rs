@@ -46,6 +46,8 @@ pub struct BatchOptions {
     pub timeout: Option<Duration>,
     /// Passed on as `--canonical-order`. Default false.
     pub canonical_order: bool,
+    /// Passed on as `--no-snap`. Default false.
+    pub no_snap: bool,
 }
 
 impl Default for BatchOptions {
@@ -58,6 +60,7 @@ impl Default for BatchOptions {
             shard: (0, 1),
             timeout: None,
             canonical_order: false,
+            no_snap: false,
         }
     }
 }
@@ -356,6 +359,9 @@ struct Marker {
     /// Missing in markers written before `--canonical-order` existed (it was off).
     #[serde(default)]
     canonical_order: bool,
+    /// Missing in markers written before `--no-snap` existed (the snap was on).
+    #[serde(default)]
+    no_snap: bool,
     row: Row,
 }
 
@@ -376,12 +382,13 @@ impl Job<'_> {
                 .and_then(|b| serde_json::from_slice::<Marker>(&b).ok());
             return match marker {
                 Some(m)
-                    if (m.levels, m.base_faces, m.base, m.canonical_order)
+                    if (m.levels, m.base_faces, m.base, m.canonical_order, m.no_snap)
                         == (
                             self.opts.levels,
                             self.opts.base_faces,
                             self.opts.base,
                             self.opts.canonical_order,
+                            self.opts.no_snap,
                         ) =>
                 {
                     Row {
@@ -393,7 +400,7 @@ impl Job<'_> {
                 Some(m) => fail(
                     "output_exists",
                     format!(
-                        "{} was converted with --levels {}{} --base {}{}; remove it (or choose another OUT_DIR) to convert it with these options",
+                        "{} was converted with --levels {}{} --base {}{}{}; remove it (or choose another OUT_DIR) to convert it with these options",
                         target.display(),
                         m.levels,
                         m.base_faces
@@ -403,7 +410,8 @@ impl Job<'_> {
                             " --canonical-order"
                         } else {
                             ""
-                        }
+                        },
+                        if m.no_snap { " --no-snap" } else { "" }
                     ),
                 ),
                 None => fail(
@@ -441,6 +449,7 @@ impl Job<'_> {
                 base_faces: self.opts.base_faces,
                 base: self.opts.base,
                 canonical_order: self.opts.canonical_order,
+                no_snap: self.opts.no_snap,
                 row,
             };
             let bytes = serde_json::to_vec_pretty(&marker).expect("a marker serializes");
@@ -502,6 +511,9 @@ impl Job<'_> {
         }
         if self.opts.canonical_order {
             cmd.arg("--canonical-order");
+        }
+        if self.opts.no_snap {
+            cmd.arg("--no-snap");
         }
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             cmd.env("RAYON_NUM_THREADS", self.threads.to_string());

@@ -41,7 +41,9 @@ pub enum Error {
         vertices: usize,
     },
     #[error(
-        "the mesh is not closed: {boundary_edges} boundary edges in {boundary_loops} holes (first at vertices {first_edge:?}); fill the holes (e.g. MeshLab 'Close Holes') and retry"
+        "the mesh is not closed: {} in {} (first at vertices {first_edge:?}); fill the holes (e.g. MeshLab 'Close Holes') and retry",
+        counted(*boundary_edges, "boundary edge"),
+        counted(*boundary_loops, "hole")
     )]
     NotClosed {
         boundary_edges: usize,
@@ -49,11 +51,13 @@ pub enum Error {
         first_edge: [u32; 2],
     },
     #[error(
-        "{count} non-manifold edges (more than two faces share an edge; first at vertices {first_edge:?}); remove duplicate or fin faces and retry"
+        "{} (more than two faces share an edge; first at vertices {first_edge:?}); remove duplicate or fin faces and retry",
+        counted(*count, "non-manifold edge")
     )]
     NonManifoldEdge { count: usize, first_edge: [u32; 2] },
     #[error(
-        "{count} non-manifold (pinch) vertices (first: vertex {first_vertex}, whose faces form {fans} separate fans); split the vertex into one per fan and retry"
+        "{} (first: vertex {first_vertex}, whose faces form {fans} separate fans); split the vertex into one per fan and retry",
+        counted(*count, "non-manifold (pinch) vertex")
     )]
     NonManifoldVertex {
         count: usize,
@@ -74,7 +78,8 @@ pub enum Error {
     #[error("the mesh is not orientable (a Moebius-like strip); it cannot be remeshed")]
     NotOrientable,
     #[error(
-        "{count} degenerate (zero-area) faces (first: face {first_face}); collapse or remove them (e.g. MeshLab 'Remove Zero Area Faces') and retry"
+        "{} (first: face {first_face}); collapse or remove them (e.g. MeshLab 'Remove Zero Area Faces') and retry",
+        counted(*count, "degenerate (zero-area) face")
     )]
     DegenerateFaces { count: usize, first_face: usize },
 
@@ -137,3 +142,14 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// "1 hole", "5 holes"; "1 vertex", "2 vertices".
+fn counted(n: usize, one: &str) -> String {
+    if n == 1 {
+        format!("1 {one}")
+    } else if let Some(stem) = one.strip_suffix("ex") {
+        format!("{n} {stem}ices")
+    } else {
+        format!("{n} {one}s")
+    }
+}

@@ -70,6 +70,9 @@ enum Command {
         /// vertices and faces in its input file.
         #[arg(long)]
         canonical_order: bool,
+        /// Pass `--no-snap` on: the finest levels are not snapped onto corners and tips.
+        #[arg(long)]
+        no_snap: bool,
         /// No progress bar and no closing line.
         #[arg(short, long)]
         quiet: bool,
@@ -195,6 +198,11 @@ struct Common {
     /// tools gives the same result).
     #[arg(long)]
     canonical_order: bool,
+    /// Do not snap the finest level onto the input's corners and tips. By default, vertices
+    /// of M farther than the coverage bound from S_m get the nearest corner of S_m moved onto
+    /// them where the faces around it stay well shaped (knight: Hausdorff 0.98% → 0.69%).
+    #[arg(long)]
+    no_snap: bool,
     /// Write a JSON report (counts, timings, distances, angles, flips).
     #[arg(long, value_name = "FILE.json")]
     report: Option<PathBuf>,
@@ -319,6 +327,7 @@ fn run(cli: Cli) -> Result<()> {
             shard,
             timeout_per_mesh,
             canonical_order,
+            no_snap,
             quiet,
         } => {
             let mut opts = shrinkwrap::batch::BatchOptions {
@@ -326,6 +335,7 @@ fn run(cli: Cli) -> Result<()> {
                 base_faces,
                 base: base.into(),
                 canonical_order,
+                no_snap,
                 ..Default::default()
             };
             if let Some(j) = jobs {
@@ -726,6 +736,7 @@ fn run_remesh(
     opts.base.strategy = common.base.into();
     opts.wrap.sphere_shape_sweeps = common.shape_sweeps;
     opts.canonical_order = common.canonical_order;
+    opts.wrap.snap = !common.no_snap;
     let bar = Bars::new(!common.quiet && std::io::stderr().is_terminal());
     let progress = |stage: &str, done: usize, total: usize| bar.update(stage, done, total);
     let mut result = shrinkwrap::remesh(mesh, &opts, &*selected.kernels, &progress)?;
@@ -856,7 +867,8 @@ fn print_summary(result: &Remeshed, output: &Path) {
         (_, n) => format!("sampled, best of {n} candidates"),
     };
     if s.base_flips > 0 {
-        how += &format!(", {} intrinsic flips", s.base_flips);
+        let plural = if s.base_flips == 1 { "" } else { "s" };
+        how += &format!(", {} intrinsic flip{plural}", s.base_flips);
     }
     if s.base_pinned {
         how += ", vertices pinned";
@@ -864,8 +876,15 @@ fn print_summary(result: &Remeshed, output: &Path) {
     if !s.repair_every_level {
         how += ", repair on the finest level only";
     }
+    let snapped: usize = s.per_level.iter().map(|l| l.snapped).sum();
+    let snapped = match (s.snap, snapped) {
+        (false, _) => ", not snapped".to_string(),
+        (true, 0) => String::new(),
+        (true, 1) => ", 1 vertex snapped onto a corner or tip".to_string(),
+        (true, n) => format!(", {n} vertices snapped onto corners and tips"),
+    };
     eprintln!(
-        "input {} vertices / {} faces -> base {} faces ({how}) -> level {}: {} vertices / {} faces ({})",
+        "input {} vertices / {} faces -> base {} faces ({how}) -> level {}: {} vertices / {} faces{snapped} ({})",
         s.input_vertices,
         s.input_faces,
         s.base_faces,
@@ -882,12 +901,13 @@ fn print_summary(result: &Remeshed, output: &Path) {
         );
     }
     eprintln!(
-        "min angle: min {:.1}° 1st percentile {:.1}° mean {:.1}°; {} under 5°; {} folded edges; patch area CV {:.3}; sphere flips {}",
+        "min angle: min {:.1}° 1st percentile {:.1}° mean {:.1}°; {} under 5°; {} folded edge{}; patch area CV {:.3}; sphere flips {}",
         s.angles.min_deg,
         s.angles.p1_deg,
         s.angles.mean_deg,
         s.angles.below_5deg,
         s.folded_edges,
+        if s.folded_edges == 1 { "" } else { "s" },
         s.patch_area_cv,
         s.sphere_flips
     );

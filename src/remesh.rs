@@ -59,6 +59,9 @@ pub struct Summary {
     pub base_flips: usize,
     /// M was renumbered by its geometry first (`Options::canonical_order`).
     pub canonical_order: bool,
+    /// The finest level was snapped onto M's corners and tips (`WrapOptions::snap`; the
+    /// count per level is `per_level[].snapped`).
+    pub snap: bool,
     /// The repair of slivers and folds ran after every level
     /// (`WrapOptions::repair_every_level`), not only on the finest.
     pub repair_every_level: bool,
@@ -180,6 +183,7 @@ pub fn remesh(
     timings.base_choice = t.elapsed().as_secs_f64();
     let base_pinned = wrapping.opts.pin_base;
     let repair_every_level = wrapping.opts.repair_every_level;
+    let snap = wrapping.opts.snap && wrapping.opts.fidelity > 0.0;
     let base_flips = base_candidates
         .iter()
         .find(|c| c.chosen)
@@ -225,6 +229,7 @@ pub fn remesh(
         base_pinned,
         base_flips,
         canonical_order: opts.canonical_order,
+        snap,
         repair_every_level,
         repair_probe,
         base_splits: base.splits,

@@ -117,10 +117,12 @@ pub struct WrapOptions {
     /// scorpion 0.56 → 0.39; spot's 1st-percentile angle 19.5° → 20.3°. Default true.
     pub sphere_fidelity: bool,
     /// Keep the vertices of S0 where the base stage put them (its equal-area layout), on
-    /// every level. Lowers the patch-area spread (level 5: knight 0.45 → 0.29, hammer 0.51 →
-    /// 0.39, scorpion 0.63 → 0.41) but costs angles where the base layout is poor (hammer:
-    /// faces under 5° 43 → 1621). Default false; the base choice (`remesh::choose_base`)
-    /// also probes a winner pinned when it misses the patch-area goal.
+    /// every level, the surface-domain levels, the repair and the snap included. Measured at
+    /// level 5 with the default base choice, off → on: patch-area CV knight 0.264 → 0.259,
+    /// scorpion 0.330 → 0.324; it costs shape (knight: faces under 5° 580 → 651, folded
+    /// edges 27 → 102), and on hammer the choice then takes the grown 24-face base (CV 0.236
+    /// → 0.327, 1st-percentile angle 24.9° → 5.3°). Default false; the base choice
+    /// (`remesh::choose_base`) also probes a winner pinned when it misses the patch-area goal.
     pub pin_base: bool,
     /// After the finest level, move vertices of S onto the vertices of M they leave farthest
     /// uncovered: corners, tips (see [`snap`]). Default true.
@@ -315,8 +317,9 @@ struct Level {
     classes: Vec<Vec<u32>>,
     /// For each ring slot, the face whose opposite edge `fan` holds.
     fan_face: Vec<u32>,
-    /// Vertices `0..pinned` (those of S0) do not move.
-    pinned: usize,
+    /// Vertices that do not move: those of S0 under `WrapOptions::pin_base`, and those
+    /// snapped onto M's corners and tips ([`snap`], on the finest level) in an earlier round.
+    held: Vec<bool>,
 }
 
 impl Level {
@@ -336,7 +339,7 @@ impl Level {
             }
         }
         Self {
-            pinned: 0,
+            held: vec![false; points.len()],
             fan_face,
             faces,
             topo,
@@ -543,9 +546,11 @@ impl<'a> Wrapping<'a> {
             pre.push(surfaces.pre_image(p));
         }
         points.extend(chosen);
+        let coarse_held = level.held;
         let mut level = Level::new(split.faces, points, pre);
+        level.held[..coarse_held.len()].copy_from_slice(&coarse_held);
         if opts.pin_base {
-            level.pinned = self.base_vertices;
+            level.held[..self.base_vertices].fill(true);
         }
         let relax_fallbacks = match domain {
             Domain::Sphere => {
@@ -809,7 +814,7 @@ fn relax_sphere(
         if fidelity > 0.0 {
             // Under the coverage bound: one colour class at a time, with the checks.
             let mut pending: Vec<bool> = (0..level.points.len())
-                .map(|v| v >= level.pinned && evaluated[v].hit == 1)
+                .map(|v| !level.held[v] && evaluated[v].hit == 1)
                 .collect();
             let asked = pending.iter().filter(|&&p| p).count();
             apply_in_classes(
@@ -824,7 +829,7 @@ fn relax_sphere(
             rejected += level.points.len() - asked + pending.iter().filter(|&&p| p).count();
             continue;
         }
-        for v in level.pinned..level.points.len() {
+        for v in (0..level.points.len()).filter(|&v| !level.held[v]) {
             if evaluated[v].hit == 0 {
                 rejected += 1;
             } else {
@@ -934,7 +939,9 @@ fn relax_surface(
         // is retried at half length, twice, then dropped.
         let mut pending: Vec<bool> = (0..n)
             .map(|v| {
-                leash <= 0.0 || (pos(&candidate[v]) - v3(anchor[v])).length() <= leash * density[v]
+                !level.held[v]
+                    && (leash <= 0.0
+                        || (pos(&candidate[v]) - v3(anchor[v])).length() <= leash * density[v])
             })
             .collect();
         let mut scale = 1.0f32;
@@ -1426,7 +1433,7 @@ fn optimize_sphere(
     let n = level.points.len();
     let mut classes = level.classes.clone();
     for c in classes.iter_mut() {
-        c.retain(|&v| v as usize >= level.pinned);
+        c.retain(|&v| !level.held[v as usize]);
     }
     if let Some(mask) = only {
         for c in classes.iter_mut() {

@@ -203,6 +203,13 @@ fn batch_gives_each_file_its_status_and_a_rerun_skips_the_finished_ones() {
     assert_eq!(r.status, "output_exists");
     assert!(r.message.contains("--base auto"), "{}", r.message);
     assert_eq!(before, mtime(&out.join("ellipsoid.obj/remeshed.obj")));
+    // So is the snap.
+    let other = run_batch(&input, &out, &["--no-snap"]);
+    assert_eq!(other.status.code(), Some(1));
+    let r = &rows_by_path(&out.join("summary.csv"))["ellipsoid.obj"];
+    assert_eq!(r.status, "output_exists");
+    assert!(!r.message.contains("--no-snap"), "{}", r.message);
+    assert_eq!(before, mtime(&out.join("ellipsoid.obj/remeshed.obj")));
 
     // Once the failures are gone, every mesh has succeeded and the exit status is 0.
     std::fs::remove_file(input.join("open.obj")).unwrap();
@@ -399,5 +406,33 @@ fn batch_over_the_real_meshes_and_bad() {
             want[&p]
         };
         assert_eq!(r.status, expect, "{p}");
+    }
+}
+
+/// `--no-snap` reaches every child: its report says the snap was off, where the same cube
+/// converted without it had its corners snapped.
+#[test]
+fn no_snap_is_passed_on_to_each_mesh() {
+    let tmp = tempfile::tempdir().unwrap();
+    let input = tmp.path().join("in");
+    std::fs::create_dir_all(&input).unwrap();
+    shrinkwrap::mesh::io::write_mesh(&input.join("cube.obj"), &common::cube()).unwrap();
+    for (out, extra, snap) in [("on", &[][..], true), ("off", &["--no-snap"][..], false)] {
+        let out = tmp.path().join(out);
+        let o = run_batch(&input, &out, &[&["--levels", "3"][..], extra].concat());
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let report: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("cube.obj/report.json")).unwrap(),
+        )
+        .unwrap();
+        let s = &report["summary"];
+        let snapped: u64 = s["per_level"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l["snapped"].as_u64().unwrap())
+            .sum();
+        assert_eq!(s["snap"], snap, "{extra:?}");
+        assert_eq!(snapped > 0, snap, "{extra:?}: {snapped} snapped");
     }
 }

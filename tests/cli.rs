@@ -142,6 +142,47 @@ fn canonical_order_flag_gives_the_same_output_for_a_renumbered_file() {
     assert!(outputs[0] == outputs[1], "the outputs differ");
 }
 
+/// `--no-snap`: the report says the snap was off and no vertex was snapped, where the
+/// default run of the same cube snaps its corners.
+#[test]
+fn no_snap_flag_turns_the_snap_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("cube.obj");
+    shrinkwrap::mesh::io::write_mesh(&input, &common::cube()).unwrap();
+    let mut reports = Vec::new();
+    for (name, flags) in [("on", &[][..]), ("off", &["--no-snap"][..])] {
+        let out = dir.path().join(format!("{name}.obj"));
+        let report = dir.path().join(format!("{name}.json"));
+        let st = shrinkwrap()
+            .arg("remesh")
+            .arg(&input)
+            .arg("-o")
+            .arg(&out)
+            .args(["--levels", "3", "-q"])
+            .args(flags)
+            .arg("--report")
+            .arg(&report)
+            .status()
+            .unwrap();
+        assert!(st.success(), "{name}");
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        let snapped: u64 = r["summary"]["per_level"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|l| l["snapped"].as_u64().unwrap())
+            .sum();
+        reports.push((r["summary"]["snap"].as_bool().unwrap(), snapped));
+    }
+    assert!(
+        reports[0].0 && reports[0].1 >= 8,
+        "default: {:?}",
+        reports[0]
+    );
+    assert_eq!(reports[1], (false, 0), "--no-snap");
+}
+
 /// Every bad mesh: non-zero exit, a message naming the problem, no output file, input untouched.
 #[test]
 fn bad_meshes_fail_cleanly() {

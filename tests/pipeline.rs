@@ -694,6 +694,8 @@ fn snapping_puts_vertices_on_the_corners_of_a_cube() {
     );
     let last = snapped.hierarchy.stats.last().unwrap();
     assert!(last.snapped >= 8, "{} snapped", last.snapped);
+    assert!(snapped.summary.snap && !plain.summary.snap);
+    assert_eq!(plain.hierarchy.stats.last().unwrap().snapped, 0);
     let (a, b) = (&plain.summary, &snapped.summary);
     let (ha, hb) = (
         a.distances.as_ref().unwrap().hausdorff,
@@ -702,4 +704,33 @@ fn snapping_puts_vertices_on_the_corners_of_a_cube() {
     assert!(hb < ha, "Hausdorff {ha} → {hb}");
     assert!(b.angles.below_5deg <= a.angles.below_5deg);
     assert!(b.folded_edges <= a.folded_edges);
+}
+
+/// `WrapOptions::pin_base`: the vertices of S0 stay where the base stage put them on every
+/// level, the surface-domain levels and the repair included.
+#[test]
+fn pinned_base_vertices_hold_on_every_level() {
+    let mut opts = Options::default();
+    opts.wrap.levels = 4;
+    opts.wrap.pin_base = true;
+    opts.base.strategy = BaseStrategy::Grow;
+    let mesh = shapes::demo_shape();
+    let r = shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    check_hierarchy("demo, pinned", &r);
+    assert!(r.summary.base_pinned);
+    let stats = &r.hierarchy.stats;
+    assert!(
+        stats
+            .iter()
+            .any(|s| s.domain == shrinkwrap::wrap::Domain::Surface),
+        "no surface-domain level: {:?}",
+        stats.iter().map(|s| s.domain).collect::<Vec<_>>()
+    );
+    let base = &r.hierarchy.levels[0].positions;
+    for (k, level) in r.hierarchy.levels.iter().enumerate() {
+        let moved = (0..base.len())
+            .filter(|&v| level.positions[v] != base[v])
+            .count();
+        assert_eq!(moved, 0, "level {k}: {moved} base vertices moved");
+    }
 }

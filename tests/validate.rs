@@ -130,11 +130,16 @@ fn open_box_is_not_closed() {
     let mut m = cube();
     m.faces.truncate(10); // drop one side (two triangles)
     match validate(m) {
-        Err(Error::NotClosed {
-            boundary_edges: 4,
-            boundary_loops: 1,
-            ..
-        }) => {}
+        Err(
+            e @ Error::NotClosed {
+                boundary_edges: 4,
+                boundary_loops: 1,
+                ..
+            },
+        ) => {
+            let msg = e.to_string();
+            assert!(msg.contains("4 boundary edges in 1 hole ("), "{msg}");
+        }
         r => panic!("{r:?}"),
     }
 }

@@ -93,21 +93,12 @@ pub(super) fn salient(
         }
     }
     let n = level.points.len();
-    // Vertices of S snapped in an earlier round (they hold), and those whose snap was put
-    // back (they are not tried again).
-    let mut held = vec![false; n];
+    // Vertices of S whose snap was put back (they are not tried again). Those snapped in an
+    // earlier round hold (`Level::held`).
     let mut refused = vec![false; n];
     let mut kept = 0;
     for _ in 0..SNAP_ROUNDS {
-        let (k, put_back) = round(
-            kernels,
-            surfaces,
-            level,
-            tau,
-            &first_face,
-            &mut held,
-            &mut refused,
-        );
+        let (k, put_back) = round(kernels, surfaces, level, tau, &first_face, &mut refused);
         kept += k;
         if !put_back {
             break;
@@ -124,7 +115,6 @@ fn round(
     level: &mut Level,
     tau: f32,
     first_face: &[u32],
-    held: &mut [bool],
     refused: &mut [bool],
 ) -> (usize, bool) {
     let mut owner = locate(kernels, surfaces, level);
@@ -146,7 +136,7 @@ fn round(
         for &v in &level.faces[f as usize] {
             let v = v as usize;
             if snapped[v]
-                || held[v]
+                || level.held[v]
                 || refused[v]
                 || !stays_positive_on_sphere(surfaces, level, v, &to)
             {
@@ -192,7 +182,7 @@ fn round(
         }
     }
     let mask: Vec<bool> = (0..n)
-        .map(|v| region[v] && !snapped[v] && !held[v])
+        .map(|v| region[v] && !snapped[v] && !level.held[v])
         .collect();
     let rules = MoveRules {
         tether: 0.0,
@@ -242,7 +232,7 @@ fn round(
         let snaps = part.iter().copied().filter(|&v| snapped[v]);
         if f1 <= f0 && u1 <= u0 && a1 >= SNAP_MIN_DEG.min(a0) {
             for v in snaps {
-                held[v] = true;
+                level.held[v] = true;
                 kept += 1;
             }
         } else {
