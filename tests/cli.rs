@@ -9,6 +9,13 @@ fn shrinkwrap() -> Command {
     Command::new(env!("CARGO_BIN_EXE_shrinkwrap"))
 }
 
+/// `shrinkwrap remesh INPUT -o OUT`, for more arguments to be added.
+fn remesh(input: &Path, out: &Path) -> Command {
+    let mut cmd = shrinkwrap();
+    cmd.arg("remesh").arg(input).arg("-o").arg(out);
+    cmd
+}
+
 fn files_in(dir: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(dir)
         .unwrap()
@@ -81,11 +88,7 @@ fn remesh_writes_obj_and_ply_and_the_hierarchy() {
     for ext in ["obj", "ply"] {
         let out = dir.path().join(format!("out.{ext}"));
         let h = dir.path().join(format!("h_{ext}"));
-        let st = shrinkwrap()
-            .arg("remesh")
-            .arg(&input)
-            .arg("-o")
-            .arg(&out)
+        let st = remesh(&input, &out)
             .args(["--levels", "2", "-q", "--hierarchy"])
             .arg(&h)
             .status()
@@ -124,11 +127,7 @@ fn canonical_order_flag_gives_the_same_output_for_a_renumbered_file() {
         shrinkwrap::mesh::io::write_mesh(&input, m).unwrap();
         let out = dir.path().join(format!("{name}-out.obj"));
         let report = dir.path().join(format!("{name}.json"));
-        let st = shrinkwrap()
-            .arg("remesh")
-            .arg(&input)
-            .arg("-o")
-            .arg(&out)
+        let st = remesh(&input, &out)
             .args(["--levels", "2", "-q", "--canonical-order", "--report"])
             .arg(&report)
             .status()
@@ -153,11 +152,7 @@ fn no_snap_flag_turns_the_snap_off() {
     for (name, flags) in [("on", &[][..]), ("off", &["--no-snap"][..])] {
         let out = dir.path().join(format!("{name}.obj"));
         let report = dir.path().join(format!("{name}.json"));
-        let st = shrinkwrap()
-            .arg("remesh")
-            .arg(&input)
-            .arg("-o")
-            .arg(&out)
+        let st = remesh(&input, &out)
             .args(["--levels", "3", "-q"])
             .args(flags)
             .arg("--report")
@@ -198,11 +193,7 @@ fn bad_meshes_fail_cleanly() {
         let input = dir.join(name);
         let before = std::fs::read(&input).unwrap();
         let out = tempfile::tempdir().unwrap();
-        let o = shrinkwrap()
-            .arg("remesh")
-            .arg(&input)
-            .arg("-o")
-            .arg(out.path().join("x.obj"))
+        let o = remesh(&input, &out.path().join("x.obj"))
             .arg("--report")
             .arg(out.path().join("r.json"))
             .output()
@@ -229,13 +220,7 @@ fn garbage_and_bad_arguments_fail_with_a_message() {
     let junk = dir.path().join("junk.ply");
     std::fs::write(&junk, b"ply\nformat binary_little_endian 1.0\nelement vertex 1000000000000\nproperty float x\nend_header\n").unwrap();
     let out = dir.path().join("o.obj");
-    let o = shrinkwrap()
-        .arg("remesh")
-        .arg(&junk)
-        .arg("-o")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = remesh(&junk, &out).output().unwrap();
     assert!(!o.status.success());
     assert!(!String::from_utf8_lossy(&o.stderr).contains("panicked"));
     assert!(!out.exists());
@@ -243,13 +228,7 @@ fn garbage_and_bad_arguments_fail_with_a_message() {
     let input = dir.path().join("in.obj");
     shrinkwrap::mesh::io::write_mesh(&input, &shrinkwrap::shapes::icosphere(2)).unwrap();
     let before = std::fs::read(&input).unwrap();
-    let o = shrinkwrap()
-        .arg("remesh")
-        .arg(&input)
-        .arg("-o")
-        .arg(&input)
-        .output()
-        .unwrap();
+    let o = remesh(&input, &input).output().unwrap();
     assert!(!o.status.success());
     assert_eq!(std::fs::read(&input).unwrap(), before);
     // Unsupported output extension, odd base face count, too many levels.
@@ -286,11 +265,7 @@ fn base_flag_chooses_the_base_and_the_report_says_so() {
     // A level-2 run of the ellipsoid into NAME.obj and NAME.json, with `extra` arguments.
     let run = |name: &str, extra: &[&str]| -> serde_json::Value {
         let r = dir.path().join(format!("{name}.json"));
-        let status = shrinkwrap()
-            .arg("remesh")
-            .arg(&input)
-            .arg("-o")
-            .arg(dir.path().join(format!("{name}.obj")))
+        let status = remesh(&input, &dir.path().join(format!("{name}.obj")))
             .args(["--levels", "2", "--quiet", "--backend", "cpu", "--report"])
             .arg(&r)
             .args(extra)
@@ -328,11 +303,7 @@ fn base_flag_chooses_the_base_and_the_report_says_so() {
     assert_eq!(plain.faces, swept.faces);
     assert_ne!(plain.positions, swept.positions);
 
-    let out = shrinkwrap()
-        .arg("remesh")
-        .arg(&input)
-        .arg("-o")
-        .arg(dir.path().join("bad.obj"))
+    let out = remesh(&input, &dir.path().join("bad.obj"))
         .args(["--base", "pyramid"])
         .output()
         .unwrap();
