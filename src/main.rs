@@ -70,7 +70,7 @@ enum Command {
         /// vertices and faces in its input file.
         #[arg(long)]
         canonical_order: bool,
-        /// Pass `--no-snap` on: the finest levels are not snapped onto corners and tips.
+        /// Pass `--no-snap` on: no mesh has its finest level snapped onto corners and tips.
         #[arg(long)]
         no_snap: bool,
         /// No progress bar and no closing line.
