@@ -9,6 +9,7 @@ use crate::sphere::{self, Distortion};
 use crate::subdivide::BaseCoord;
 use crate::wrap::{Hierarchy, LevelStats, Progress, Surfaces, WrapOptions, Wrapping};
 use crate::{Error, Result, TriMesh};
+use rayon::prelude::*;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -492,32 +493,45 @@ pub fn choose_base<'a>(
         };
         Ok::<_, Error>((c, w))
     };
-    let mut measured = Vec::new();
-    let mut runs = Vec::new();
     let count = candidates.len();
     let probe_opts = WrapOptions {
         repair_every_level: false,
         ..opts.clone()
     };
-    for (i, (strategy, base)) in candidates.into_iter().enumerate() {
-        progress("choosing the base mesh", i, count);
-        let (c, w) = measure(strategy, &base, &probe_opts)?;
-        measured.push(c);
-        runs.push((w, base, strategy));
-    }
+    // The candidates' probes are independent, so they run side by side (each is the same
+    // deterministic run as alone, so the choice does not depend on the number of cores).
+    progress("choosing the base mesh", 0, count);
+    let probed = candidates
+        .into_par_iter()
+        .map(|(strategy, base)| {
+            let (c, w) = measure(strategy, &base, &probe_opts)?;
+            Ok((c, (w, base, strategy)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let (mut measured, mut runs): (Vec<_>, Vec<_>) = probed.into_iter().unzip();
     // A candidate that misses the shape goal at the probe level is flipped towards an
     // intrinsic Delaunay triangulation of its patches and probed again; the flipped base takes
     // its place if it meets as many goals, is better shaped and keeps its patch areas within
     // the goal or the unflipped spread.
-    for i in 0..count {
-        if measured[i].p1_deg >= SHAPE_GOAL_DEG {
-            continue;
-        }
-        let Some((flipped, flips)) = base::intrinsic_flips(&runs[i].1, runs[i].0.finest(), probe)
-        else {
+    let flipped_probes = (0..count)
+        .into_par_iter()
+        .map(|i| {
+            if measured[i].p1_deg >= SHAPE_GOAL_DEG {
+                return Ok(None);
+            }
+            let Some((flipped, flips)) =
+                base::intrinsic_flips(&runs[i].1, runs[i].0.finest(), probe)
+            else {
+                return Ok(None);
+            };
+            let (c, w) = measure(runs[i].2, &flipped, &probe_opts)?;
+            Ok(Some((c, w, flipped, flips)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    for (i, probed) in flipped_probes.into_iter().enumerate() {
+        let Some((mut c, w, flipped, flips)) = probed else {
             continue;
         };
-        let (mut c, w) = measure(runs[i].2, &flipped, &probe_opts)?;
         let old = &measured[i];
         if c.goals_met >= old.goals_met
             && c.shape_score > old.shape_score

@@ -439,6 +439,10 @@ pub struct GpuKernels {
     /// limit unless lowered with [`GpuKernels::with_window_limit`]).
     window_limit: u64,
     cache: Mutex<Cache>,
+    /// Held from a submission to the end of its wait and readback: calls from several
+    /// threads (the base choice probes its candidates side by side) take turns on the
+    /// device, so that one thread's poll cannot complete another's mapping under it.
+    submissions: Mutex<()>,
     cpu_fallbacks: AtomicUsize,
 }
 
@@ -477,6 +481,7 @@ impl GpuKernels {
             pipelines,
             window_limit,
             cache: Mutex::new(Cache::default()),
+            submissions: Mutex::new(()),
             cpu_fallbacks: AtomicUsize::new(0),
         }
     }
@@ -726,6 +731,7 @@ impl GpuKernels {
     /// Run `jobs` in order (one compute pass each, so each sees the writes of the one before)
     /// and wait for them.
     pub fn run(&self, jobs: &[&Job]) -> std::result::Result<(), GpuFailure> {
+        let _turn = self.submissions.lock().unwrap_or_else(|e| e.into_inner());
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
@@ -749,6 +755,7 @@ impl GpuKernels {
         n: usize,
     ) -> std::result::Result<Vec<T>, GpuFailure> {
         let bytes = (n * std::mem::size_of::<T>()) as u64;
+        let _turn = self.submissions.lock().unwrap_or_else(|e| e.into_inner());
         let mut encoder = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
@@ -806,8 +813,9 @@ impl Kernels for GpuKernels {
         let n = self.cpu_fallbacks();
         let mut s = format!("gpu: {}", describe(&self.info));
         if n > 0 {
+            let calls = if n == 1 { "call" } else { "calls" };
             s += &format!(
-                "; {n} kernel calls ran on the CPU reference (an array over the device's limits, or a device failure)"
+                "; {n} kernel {calls} ran on the CPU reference (an array over the device's limits, or a device failure)"
             );
         }
         s
