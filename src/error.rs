@@ -143,8 +143,8 @@ impl Error {
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
-/// "1 hole", "5 holes"; "1 vertex", "2 vertices".
-fn counted(n: usize, one: &str) -> String {
+/// "1 hole", "5 holes"; "1 vertex", "2 vertices": a count in messages.
+pub fn counted(n: usize, one: &str) -> String {
     if n == 1 {
         format!("1 {one}")
     } else if let Some(stem) = one.strip_suffix("ex") {

@@ -6,6 +6,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use shrinkwrap::base::BaseStrategy;
+use shrinkwrap::error::counted;
 use shrinkwrap::gpu::{self, Backend};
 use shrinkwrap::mesh::io;
 use shrinkwrap::progressive;
@@ -867,8 +868,7 @@ fn print_summary(result: &Remeshed, output: &Path) {
         (_, n) => format!("sampled, best of {n} candidates"),
     };
     if s.base_flips > 0 {
-        let plural = if s.base_flips == 1 { "" } else { "s" };
-        how += &format!(", {} intrinsic flip{plural}", s.base_flips);
+        how += &format!(", {}", counted(s.base_flips, "intrinsic flip"));
     }
     if s.base_pinned {
         how += ", vertices pinned";
@@ -901,13 +901,12 @@ fn print_summary(result: &Remeshed, output: &Path) {
         );
     }
     eprintln!(
-        "min angle: min {:.1}° 1st percentile {:.1}° mean {:.1}°; {} under 5°; {} folded edge{}; patch area CV {:.3}; sphere flips {}",
+        "min angle: min {:.1}° 1st percentile {:.1}° mean {:.1}°; {} under 5°; {}; patch area CV {:.3}; sphere flips {}",
         s.angles.min_deg,
         s.angles.p1_deg,
         s.angles.mean_deg,
         s.angles.below_5deg,
-        s.folded_edges,
-        if s.folded_edges == 1 { "" } else { "s" },
+        counted(s.folded_edges, "folded edge"),
         s.patch_area_cv,
         s.sphere_flips
     );

@@ -184,7 +184,7 @@ pub fn remesh(
     timings.base_choice = t.elapsed().as_secs_f64();
     let base_pinned = wrapping.opts.pin_base;
     let repair_every_level = wrapping.opts.repair_every_level;
-    let snap = wrapping.opts.snap && wrapping.opts.fidelity > 0.0;
+    let snap = wrapping.opts.snaps();
     let base_flips = base_candidates
         .iter()
         .find(|c| c.chosen)

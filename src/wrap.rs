@@ -385,6 +385,14 @@ impl Level {
     }
 }
 
+impl WrapOptions {
+    /// Whether the finest level is snapped onto M's corners and tips: `snap`, and the
+    /// coverage bound that the snap keeps (`fidelity`) is on.
+    pub fn snaps(&self) -> bool {
+        self.snap && self.fidelity > 0.0
+    }
+}
+
 /// Tuning hook for experiments: `SHRINKWRAP_WRAP=key=value,...` overrides options.
 fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
     let mut o = opts.clone();
@@ -592,7 +600,7 @@ impl<'a> Wrapping<'a> {
                 },
             );
         }
-        let snapped = if k == opts.levels && opts.snap && opts.fidelity > 0.0 {
+        let snapped = if k == opts.levels && opts.snaps() {
             snap::salient(
                 kernels,
                 surfaces,
@@ -1003,7 +1011,9 @@ fn apply_in_classes(
             .par_iter()
             .map(|&v| {
                 let v = v as usize;
-                if !pending[v] || !move_keeps_fan(surfaces, level, v, &candidate[v], points, pre) {
+                if !pending[v]
+                    || !move_keeps_fan::<true>(surfaces, level, v, &candidate[v], points, pre)
+                {
                     return None;
                 }
                 match owned {
@@ -1222,8 +1232,9 @@ fn coverage_move(
 }
 
 /// Whether moving vertex `v` to `to` keeps every face around it facing the way M does and
-/// positively oriented on the sphere, where it was so before.
-fn move_keeps_fan(
+/// positively oriented on the sphere, where it was so before. With `FACING` false only the
+/// sphere half is checked: the snap (`snap`), where M's normal is no guide at a corner.
+fn move_keeps_fan<const FACING: bool>(
     surfaces: &Surfaces,
     level: &Level,
     v: usize,
@@ -1237,38 +1248,18 @@ fn move_keeps_fan(
     );
     let from = &points[v];
     let (s_from, s_to) = (v3(pre[v]), v3(surfaces.pre_image(to)));
-    let (n_from, n_to) = (surfaces.normal_at(from), surfaces.normal_at(to));
+    let normals = FACING.then(|| (surfaces.normal_at(from), surfaces.normal_at(to)));
     level.fan[lo..hi].iter().all(|&[a, b]| {
         let (pa, pb) = (&points[a as usize], &points[b as usize]);
-        let m = surfaces.normal_at(pa) + surfaces.normal_at(pb);
-        let facing =
-            |p: &SurfacePoint, n: Vec3| (pos(pa) - pos(p)).cross(pos(pb) - pos(p)).dot(m + n);
+        let faces_m = normals.is_none_or(|(n_from, n_to)| {
+            let m = surfaces.normal_at(pa) + surfaces.normal_at(pb);
+            let facing =
+                |p: &SurfacePoint, n: Vec3| (pos(pa) - pos(p)).cross(pos(pb) - pos(p)).dot(m + n);
+            facing(to, n_to) > 0.0 || facing(from, n_from) <= 0.0
+        });
         let (sa, sb) = (v3(pre[a as usize]), v3(pre[b as usize]));
         let orient = |s: Vec3| sphere_orientation(s, sa, sb);
-        (facing(to, n_to) > 0.0 || facing(from, n_from) <= 0.0)
-            && (orient(s_to) > 0.0 || orient(s_from) <= 0.0)
-    })
-}
-
-/// Whether moving vertex `v` to `to` keeps every face around it positively oriented on the
-/// sphere where it was so before: the sphere half of [`move_keeps_fan`], for the snap
-/// (`snap`), where M's normal is no guide at a corner.
-fn stays_positive_on_sphere(
-    surfaces: &Surfaces,
-    level: &Level,
-    v: usize,
-    to: &SurfacePoint,
-) -> bool {
-    let (lo, hi) = (
-        level.topo.ring_offsets[v] as usize,
-        level.topo.ring_offsets[v + 1] as usize,
-    );
-    let pre = &level.pre;
-    let (s_from, s_to) = (v3(pre[v]), v3(surfaces.pre_image(to)));
-    level.fan[lo..hi].iter().all(|&[a, b]| {
-        let (sa, sb) = (v3(pre[a as usize]), v3(pre[b as usize]));
-        let orient = |s: Vec3| sphere_orientation(s, sa, sb);
-        orient(s_to) > 0.0 || orient(s_from) <= 0.0
+        faces_m && (orient(s_to) > 0.0 || orient(s_from) <= 0.0)
     })
 }
 
@@ -1557,7 +1548,7 @@ fn optimize_sphere(
                         let c = &evals[i * (DIRS + 1) + k];
                         match (fidelity, owned) {
                             (Some(tau), Some(owned)) => {
-                                if !move_keeps_fan(surfaces, lvl, v, c, points, &lvl.pre) {
+                                if !move_keeps_fan::<true>(surfaces, lvl, v, c, points, &lvl.pre) {
                                     return None;
                                 }
                                 coverage_move(surfaces, lvl, v, c, owned, err_ref, tau)

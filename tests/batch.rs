@@ -426,12 +426,7 @@ fn no_snap_is_passed_on_to_each_mesh() {
         )
         .unwrap();
         let s = &report["summary"];
-        let snapped: u64 = s["per_level"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|l| l["snapped"].as_u64().unwrap())
-            .sum();
+        let snapped = common::snapped_in(s);
         assert_eq!(s["snap"], snap, "{extra:?}");
         assert_eq!(snapped > 0, snap, "{extra:?}: {snapped} snapped");
     }

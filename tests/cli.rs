@@ -162,12 +162,7 @@ fn no_snap_flag_turns_the_snap_off() {
         assert!(st.success(), "{name}");
         let r: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
-        let snapped: u64 = r["summary"]["per_level"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|l| l["snapped"].as_u64().unwrap())
-            .sum();
+        let snapped = common::snapped_in(&r["summary"]);
         reports.push((r["summary"]["snap"].as_bool().unwrap(), snapped));
     }
     assert!(

@@ -813,9 +813,9 @@ impl Kernels for GpuKernels {
         let n = self.cpu_fallbacks();
         let mut s = format!("gpu: {}", describe(&self.info));
         if n > 0 {
-            let calls = if n == 1 { "call" } else { "calls" };
             s += &format!(
-                "; {n} kernel {calls} ran on the CPU reference (an array over the device's limits, or a device failure)"
+                "; {} ran on the CPU reference (an array over the device's limits, or a device failure)",
+                crate::error::counted(n, "kernel call")
             );
         }
         s

@@ -18,7 +18,7 @@
 
 use super::{
     Level, MoveRules, Reassigned, Surfaces, by_face, coverage_move, local_folds, locate,
-    optimize_sphere, owner_errors, pos, stays_positive_on_sphere, v3,
+    move_keeps_fan, optimize_sphere, owner_errors, pos, v3,
 };
 use crate::kernels::{Kernels, NO_FACE, SurfacePoint};
 use glam::Vec3;
@@ -138,7 +138,7 @@ fn round(
             if snapped[v]
                 || level.held[v]
                 || refused[v]
-                || !stays_positive_on_sphere(surfaces, level, v, &to)
+                || !move_keeps_fan::<false>(surfaces, level, v, &to, &level.points, &level.pre)
             {
                 continue;
             }

@@ -157,3 +157,13 @@ pub fn cube() -> shrinkwrap::TriMesh {
         .collect();
     shrinkwrap::TriMesh::new(p, f)
 }
+
+/// Vertices snapped onto corners and tips over all levels, from a `--report` JSON summary.
+pub fn snapped_in(summary: &serde_json::Value) -> u64 {
+    summary["per_level"]
+        .as_array()
+        .expect("per_level is a list")
+        .iter()
+        .map(|l| l["snapped"].as_u64().expect("snapped is a count"))
+        .sum()
+}
