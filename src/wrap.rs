@@ -825,11 +825,13 @@ fn relax_sphere(
                 .map(|v| !level.held[v] && evaluated[v].hit == 1)
                 .collect();
             let asked = pending.iter().filter(|&&p| p).count();
+            let mut normals = m_normals(surfaces, &level.points);
             apply_in_classes(
                 surfaces,
                 level,
                 &evaluated,
                 &mut pending,
+                &mut normals,
                 &mut owner,
                 &mut err,
                 tau,
@@ -878,11 +880,9 @@ fn relax_surface(
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         let positions = level.positions();
-        let normals: Vec<Vec4> = level
-            .points
-            .par_iter()
-            .map(|p| v4(surfaces.normal_at(p)))
-            .collect();
+        // M's normals at the vertices: the rays' directions, then kept up to date for the
+        // moves' checks.
+        let mut normals = m_normals(surfaces, &level.points);
         let own_normals = level.normals();
         kernels.density(
             &level.topo.ring_offsets,
@@ -972,6 +972,7 @@ fn relax_surface(
                 level,
                 &candidate,
                 &mut pending,
+                &mut normals,
                 &mut owner,
                 &mut err,
                 tau,
@@ -987,11 +988,13 @@ fn relax_surface(
 /// are exact): a move is taken when every face around the vertex keeps facing the way M does
 /// and stays positive on the sphere, and (with `owner` non-empty) it passes the coverage
 /// bound `tau`. Taken moves clear `pending` and update `owner` and `err`.
+#[allow(clippy::too_many_arguments)]
 fn apply_in_classes(
     surfaces: &Surfaces,
     level: &mut Level,
     candidate: &[SurfacePoint],
     pending: &mut [bool],
+    normals: &mut [Vec4],
     owner: &mut [u32],
     err: &mut [f32],
     tau: f32,
@@ -1007,12 +1010,21 @@ fn apply_in_classes(
             stale = false;
         }
         let owned = &owned;
+        let normals_now = &*normals;
         let ok: Vec<Option<Reassigned>> = class
             .par_iter()
             .map(|&v| {
                 let v = v as usize;
                 if !pending[v]
-                    || !move_keeps_fan::<true>(surfaces, level, v, &candidate[v], points, pre)
+                    || !move_keeps_fan::<true>(
+                        surfaces,
+                        level,
+                        v,
+                        &candidate[v],
+                        points,
+                        pre,
+                        normals_now,
+                    )
                 {
                     return None;
                 }
@@ -1029,6 +1041,7 @@ fn apply_in_classes(
                 let v = v as usize;
                 level.points[v] = candidate[v];
                 level.pre[v] = surfaces.pre_image(&candidate[v]);
+                normals[v] = v4(surfaces.normal_at(&candidate[v]));
                 pending[v] = false;
                 for &(m, f, e) in reassigned {
                     stale |= owner[m as usize] != f;
@@ -1169,15 +1182,19 @@ fn coverage_move(
     // Only v's corner moves: a face's distance to a point grows by at most this.
     let moved = (to_pos - pos(&level.points[v])).length();
     let excess = |e: f32| (e - tau).max(0.0).powi(2);
-    // How far inside fan face j (v at `to`) the sphere point s is (negative: outside).
+    // The edge planes of each fan face (v at `to`) through the centre, once per move: the
+    // loop below tests every vertex of M the fan owns against them.
+    let planes: Vec<[Vec3; 3]> = level.fan[lo..hi]
+        .iter()
+        .map(|&[a, b]| {
+            let (sa, sb) = (v3(level.pre[a as usize]), v3(level.pre[b as usize]));
+            [to_pre.cross(sa), sa.cross(sb), sb.cross(to_pre)]
+        })
+        .collect();
+    // How far inside fan face j the sphere point s is (negative: outside).
     let inside = |j: usize, s: Vec3| {
-        let [a, b] = level.fan[j];
-        let (sa, sb) = (v3(level.pre[a as usize]), v3(level.pre[b as usize]));
-        to_pre
-            .cross(sa)
-            .dot(s)
-            .min(sa.cross(sb).dot(s))
-            .min(sb.cross(to_pre).dot(s))
+        let [p, q, r] = &planes[j - lo];
+        p.dot(s).min(q.dot(s)).min(r.dot(s))
     };
     // With every fan face positive on the sphere they do not overlap, and a point inside one
     // is outside the others: the face it is inside of is the best-scoring one.
@@ -1231,9 +1248,20 @@ fn coverage_move(
     (new_err <= old_err).then_some(out)
 }
 
+/// M's normal at each vertex of a level, as `move_keeps_fan` reads it; whoever moves a vertex
+/// updates its entry.
+fn m_normals(surfaces: &Surfaces, points: &[SurfacePoint]) -> Vec<Vec4> {
+    points
+        .par_iter()
+        .map(|p| v4(surfaces.normal_at(p)))
+        .collect()
+}
+
 /// Whether moving vertex `v` to `to` keeps every face around it facing the way M does and
 /// positively oriented on the sphere, where it was so before. With `FACING` false only the
 /// sphere half is checked: the snap (`snap`), where M's normal is no guide at a corner.
+/// `normals` holds M's normal at each of `points` ([`m_normals`]; unread when `FACING` is
+/// false), so that a ring vertex's normal is not found again for every move beside it.
 fn move_keeps_fan<const FACING: bool>(
     surfaces: &Surfaces,
     level: &Level,
@@ -1241,6 +1269,7 @@ fn move_keeps_fan<const FACING: bool>(
     to: &SurfacePoint,
     points: &[SurfacePoint],
     pre: &[Vec4],
+    normals: &[Vec4],
 ) -> bool {
     let (lo, hi) = (
         level.topo.ring_offsets[v] as usize,
@@ -1248,11 +1277,11 @@ fn move_keeps_fan<const FACING: bool>(
     );
     let from = &points[v];
     let (s_from, s_to) = (v3(pre[v]), v3(surfaces.pre_image(to)));
-    let normals = FACING.then(|| (surfaces.normal_at(from), surfaces.normal_at(to)));
+    let ends = FACING.then(|| (v3(normals[v]), surfaces.normal_at(to)));
     level.fan[lo..hi].iter().all(|&[a, b]| {
         let (pa, pb) = (&points[a as usize], &points[b as usize]);
-        let faces_m = normals.is_none_or(|(n_from, n_to)| {
-            let m = surfaces.normal_at(pa) + surfaces.normal_at(pb);
+        let faces_m = ends.is_none_or(|(n_from, n_to)| {
+            let m = v3(normals[a as usize]) + v3(normals[b as usize]);
             let facing =
                 |p: &SurfacePoint, n: Vec3| (pos(pa) - pos(p)).cross(pos(pb) - pos(p)).dot(m + n);
             facing(to, n_to) > 0.0 || facing(from, n_from) <= 0.0
@@ -1421,6 +1450,10 @@ fn optimize_sphere(
         None => Vec::new(),
     };
     let mut err = owner_errors(surfaces, level, &owner);
+    let mut normals = match fidelity {
+        Some(_) => m_normals(surfaces, &level.points),
+        None => Vec::new(),
+    };
     let n = level.points.len();
     let mut classes = level.classes.clone();
     for c in classes.iter_mut() {
@@ -1501,6 +1534,7 @@ fn optimize_sphere(
             let own = &own;
             let owned = &owned;
             let err_ref = &err;
+            let normals_now = &normals;
             let lvl = &*level;
             let decisions: Vec<Option<(usize, Reassigned)>> = class
                 .par_iter()
@@ -1548,7 +1582,15 @@ fn optimize_sphere(
                         let c = &evals[i * (DIRS + 1) + k];
                         match (fidelity, owned) {
                             (Some(tau), Some(owned)) => {
-                                if !move_keeps_fan::<true>(surfaces, lvl, v, c, points, &lvl.pre) {
+                                if !move_keeps_fan::<true>(
+                                    surfaces,
+                                    lvl,
+                                    v,
+                                    c,
+                                    points,
+                                    &lvl.pre,
+                                    normals_now,
+                                ) {
                                     return None;
                                 }
                                 coverage_move(surfaces, lvl, v, c, owned, err_ref, tau)
@@ -1565,6 +1607,9 @@ fn optimize_sphere(
                     Some((k, reassigned)) => {
                         level.pre[v] = queries[i * (DIRS + 1) + k];
                         level.points[v] = evals[i * (DIRS + 1) + k];
+                        if !normals.is_empty() {
+                            normals[v] = v4(surfaces.normal_at(&level.points[v]));
+                        }
                         for &(m, f, e) in reassigned {
                             stale |= owner[m as usize] != f;
                             owner[m as usize] = f;

@@ -138,7 +138,7 @@ fn round(
             if snapped[v]
                 || level.held[v]
                 || refused[v]
-                || !move_keeps_fan::<false>(surfaces, level, v, &to, &level.points, &level.pre)
+                || !move_keeps_fan::<false>(surfaces, level, v, &to, &level.points, &level.pre, &[])
             {
                 continue;
             }
