@@ -282,7 +282,7 @@ fn render_command_draws_meshes_hierarchies_and_sheets() {
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&probe.stderr);
-    if !probe.status.success() && stderr.contains("no GPU adapter") {
+    if !probe.status.success() && stderr.contains("adapter found") {
         assert_ne!(std::env::var("CI").as_deref(), Ok("true"), "{stderr}");
         eprintln!("skipping: {stderr}");
         return;
