@@ -48,6 +48,11 @@ pub struct BatchOptions {
     pub canonical_order: bool,
     /// Passed on as `--no-snap`. Default false.
     pub no_snap: bool,
+    /// Memory all the meshes converted at once may use together, bytes; each child gets an
+    /// equal share as its `--memory-limit`, so that `jobs` large meshes are not killed for
+    /// memory together. Default `None`: what the system has available when the batch starts
+    /// ([`crate::memory::available`]; no limit where that is unknown).
+    pub memory_limit: Option<u64>,
 }
 
 impl Default for BatchOptions {
@@ -61,6 +66,7 @@ impl Default for BatchOptions {
             timeout: None,
             canonical_order: false,
             no_snap: false,
+            memory_limit: None,
         }
     }
 }
@@ -274,6 +280,11 @@ pub fn run(
     // Each child gets an equal share of the cores for its own threads.
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = (cores / opts.jobs).max(1);
+    // And an equal share of the memory.
+    let memory = opts
+        .memory_limit
+        .or_else(crate::memory::available)
+        .map(|m| m / opts.jobs.min(files.len()).max(1) as u64);
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let rows: Mutex<Vec<Option<Row>>> = Mutex::new(vec![None; files.len()]);
@@ -290,6 +301,7 @@ pub fn run(
                         out_dir,
                         opts,
                         threads,
+                        memory,
                     };
                     let row = job.run();
                     let d = done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -343,6 +355,8 @@ struct Job<'a> {
     out_dir: &'a Path,
     opts: &'a BatchOptions,
     threads: usize,
+    /// This child's share of the memory, bytes (passed as `--memory-limit`).
+    memory: Option<u64>,
 }
 
 /// The name of the marker file that a finished output folder holds.
@@ -514,6 +528,10 @@ impl Job<'_> {
         }
         if self.opts.no_snap {
             cmd.arg("--no-snap");
+        }
+        if let Some(m) = self.memory {
+            cmd.arg("--memory-limit")
+                .arg(format!("{:.6}", m as f64 / (1u64 << 30) as f64));
         }
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             cmd.env("RAYON_NUM_THREADS", self.threads.to_string());

@@ -89,6 +89,38 @@ pub enum Error {
     #[error("invalid option: {0}")]
     InvalidOption(String),
     #[error(
+        "--levels {levels} gives {faces} faces ({base_faces} base faces × 4^{levels}), which needs about {} of memory, {}; {}",
+        gib(*needed),
+        if *given {
+            format!("over the --memory-limit of {}", gib(*limit))
+        } else {
+            format!("and {} is available", gib(*limit))
+        },
+        {
+            let more = if *given {
+                "a larger --memory-limit"
+            } else {
+                "run where there is more memory"
+            };
+            match fits {
+                Some(l) => format!("use --levels {l} or fewer, or {more}"),
+                None => format!("use {more}").replace("use run", "run"),
+            }
+        }
+    )]
+    TooLarge {
+        levels: u32,
+        faces: u64,
+        base_faces: usize,
+        /// Estimated peak memory, bytes.
+        needed: u64,
+        /// The memory the run may use, bytes: given (`--memory-limit`) or available.
+        limit: u64,
+        given: bool,
+        /// The most levels that fit, if any.
+        fits: Option<u32>,
+    },
+    #[error(
         "no {wanted} adapter found (adapters seen: {found}); install a Vulkan driver (without a GPU: apt-get install mesa-vulkan-drivers libvulkan1 for lavapipe) or use --backend cpu"
     )]
     NoGpuAdapter { wanted: &'static str, found: String },
@@ -131,6 +163,7 @@ impl Error {
             Error::DegenerateFaces { .. } => "degenerate_faces",
             Error::Parameterization(_) => "parameterization",
             Error::InvalidOption(_) => "invalid_option",
+            Error::TooLarge { .. } => "too_large",
             Error::Pipeline { .. } => "pipeline",
             Error::NoGpuAdapter { .. } => "no_gpu_adapter",
             Error::GpuDevice { .. } => "gpu_device",
@@ -142,6 +175,18 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// A byte count in GiB: whole GiB from 10, one decimal from 1, two below.
+fn gib(bytes: u64) -> String {
+    let g = bytes as f64 / (1u64 << 30) as f64;
+    if g >= 10.0 {
+        format!("{g:.0} GiB")
+    } else if g >= 1.0 {
+        format!("{g:.1} GiB")
+    } else {
+        format!("{g:.2} GiB")
+    }
+}
 
 /// "1 hole", "5 holes"; "1 vertex", "2 vertices": a count in messages.
 pub fn counted(n: usize, one: &str) -> String {

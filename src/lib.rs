@@ -22,6 +22,7 @@ pub mod batch;
 pub mod error;
 pub mod gpu;
 pub mod kernels;
+pub mod memory;
 pub mod mesh;
 pub mod remesh;
 pub mod shapes;

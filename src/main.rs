@@ -74,6 +74,10 @@ enum Command {
         /// Pass `--no-snap` on: no mesh has its finest level snapped onto corners and tips.
         #[arg(long)]
         no_snap: bool,
+        /// Memory the meshes converted at once may use together, in GiB [default: what the
+        /// system has available]; each gets an equal share as its `--memory-limit`.
+        #[arg(long, value_name = "GIB")]
+        memory_limit: Option<f64>,
         /// No progress bar and no closing line.
         #[arg(short, long)]
         quiet: bool,
@@ -204,6 +208,10 @@ struct Common {
     /// them where the faces around it stay well shaped (knight: Hausdorff 0.98% → 0.69%).
     #[arg(long)]
     no_snap: bool,
+    /// Memory the run may use, in GiB [default: what the system has available]. A run whose
+    /// estimate is larger is refused once the base mesh is chosen, with the levels that fit.
+    #[arg(long, value_name = "GIB")]
+    memory_limit: Option<f64>,
     /// Write a JSON report (counts, timings, distances, angles, flips).
     #[arg(long, value_name = "FILE.json")]
     report: Option<PathBuf>,
@@ -329,6 +337,7 @@ fn run(cli: Cli) -> Result<()> {
             timeout_per_mesh,
             canonical_order,
             no_snap,
+            memory_limit,
             quiet,
         } => {
             let mut opts = shrinkwrap::batch::BatchOptions {
@@ -337,6 +346,7 @@ fn run(cli: Cli) -> Result<()> {
                 base: base.into(),
                 canonical_order,
                 no_snap,
+                memory_limit: gib_limit(memory_limit)?,
                 ..Default::default()
             };
             if let Some(j) = jobs {
@@ -738,6 +748,7 @@ fn run_remesh(
     opts.wrap.sphere_shape_sweeps = common.shape_sweeps;
     opts.canonical_order = common.canonical_order;
     opts.wrap.snap = !common.no_snap;
+    opts.memory_limit = gib_limit(common.memory_limit)?;
     let bar = Bars::new(!common.quiet && std::io::stderr().is_terminal());
     let progress = |stage: &str, done: usize, total: usize| bar.update(stage, done, total);
     let mut result = shrinkwrap::remesh(mesh, &opts, &*selected.kernels, &progress)?;
@@ -750,6 +761,16 @@ fn run_remesh(
         choice: selected.message,
     };
     Ok((result, backend))
+}
+
+/// `--memory-limit GIB` in bytes.
+fn gib_limit(gib: Option<f64>) -> Result<Option<u64>> {
+    match gib {
+        Some(g) if !(g.is_finite() && g > 0.0) => {
+            bail!("invalid option: --memory-limit {g}: give a positive number of GiB")
+        }
+        g => Ok(g.map(|g| (g * (1u64 << 30) as f64) as u64)),
+    }
 }
 
 /// Progress on a terminal: one bar per stage.

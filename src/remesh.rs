@@ -27,6 +27,10 @@ pub struct Options {
     /// method is sensitive to small changes of its input, and with a different order the same
     /// shape gives a different, equally valid result (measured in README "Results").
     pub canonical_order: bool,
+    /// Memory the run may use, in bytes. The run is refused ([`Error::TooLarge`]) once the
+    /// base is chosen if its estimate ([`crate::memory::estimate`]) is larger. Default `None`:
+    /// what the system has available ([`crate::memory::available`]).
+    pub memory_limit: Option<u64>,
 }
 
 /// Seconds spent in each stage.
@@ -182,6 +186,12 @@ pub fn remesh(
         repair_probe,
     } = choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
     timings.base_choice = t.elapsed().as_secs_f64();
+    crate::memory::check(
+        input_faces,
+        base.faces.len(),
+        opts.wrap.levels,
+        opts.memory_limit,
+    )?;
     let base_pinned = wrapping.opts.pin_base;
     let repair_every_level = wrapping.opts.repair_every_level;
     let snap = wrapping.opts.snaps();

@@ -431,3 +431,29 @@ fn no_snap_is_passed_on_to_each_mesh() {
         assert_eq!(snapped > 0, snap, "{extra:?}: {snapped} snapped");
     }
 }
+
+/// The batch's `--memory-limit` is shared among the meshes converted at once: each child
+/// gets its share, and a mesh that does not fit in it fails as `too_large` while the batch
+/// goes on.
+#[test]
+fn memory_limit_is_shared_among_the_children() {
+    let tmp = tempfile::tempdir().unwrap();
+    let input = tmp.path().join("in");
+    std::fs::create_dir_all(&input).unwrap();
+    shrinkwrap::mesh::io::write_mesh(&input.join("cube.obj"), &common::cube()).unwrap();
+    let out = tmp.path().join("out");
+    let o = run_batch(&input, &out, &["--levels", "8", "--memory-limit", "0.002"]);
+    assert_eq!(o.status.code(), Some(1));
+    let rows = rows_by_path(&out.join("summary.csv"));
+    let row = &rows["cube.obj"];
+    assert_eq!(row.status, "too_large", "{row:?}");
+    assert!(row.message.contains("or fewer"), "{row:?}");
+    // Within the limit the same mesh converts.
+    let out = tmp.path().join("ok");
+    let o = run_batch(&input, &out, &["--levels", "2", "--memory-limit", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        rows_by_path(&out.join("summary.csv"))["cube.obj"].status,
+        "ok"
+    );
+}

@@ -173,6 +173,44 @@ fn no_snap_flag_turns_the_snap_off() {
     assert_eq!(reports[1], (false, 0), "--no-snap");
 }
 
+/// `--memory-limit` below the run's estimate: exit 1 with the levels that fit, no output file
+/// and no report; a limit that is not a positive number is an invalid option.
+#[test]
+fn memory_limit_refuses_a_run_that_does_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("cube.obj");
+    shrinkwrap::mesh::io::write_mesh(&input, &common::cube()).unwrap();
+    let out = dir.path().join("out.obj");
+    let error = dir.path().join("error.json");
+    let o = remesh(&input, &out)
+        .args(["--levels", "8", "--memory-limit", "0.001", "-q"])
+        .arg("--error-report")
+        .arg(&error)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("--levels 8 gives") && stderr.contains("over the --memory-limit"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("or fewer"), "{stderr}");
+    assert!(!out.exists(), "an output was written");
+    let e: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&error).unwrap()).unwrap();
+    assert_eq!(e["kind"], "too_large");
+    for bad in ["0", "-1", "nan"] {
+        let o = remesh(&input, &out)
+            .args(["--levels", "2", "-q"])
+            .arg(format!("--memory-limit={bad}"))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(1), "{bad}");
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        assert!(stderr.contains("--memory-limit"), "{bad}: {stderr}");
+    }
+}
+
 /// Every bad mesh: non-zero exit, a message naming the problem, no output file, input untouched.
 #[test]
 fn bad_meshes_fail_cleanly() {

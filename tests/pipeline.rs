@@ -734,3 +734,50 @@ fn pinned_base_vertices_hold_on_every_level() {
         assert_eq!(moved, 0, "level {k}: {moved} base vertices moved");
     }
 }
+
+/// A run whose memory estimate exceeds the limit is refused, before its finest levels are
+/// built, with the levels that would fit; within the limit it runs.
+#[test]
+fn a_run_over_the_memory_limit_is_refused_with_the_levels_that_fit() {
+    use shrinkwrap::{Error, memory};
+    let mesh = shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 3);
+    let input_faces = mesh.faces.len();
+    let levels = 4;
+    let plain = run(mesh.clone(), levels);
+    let base_faces = plain.summary.base_faces;
+    // Room for level 2 but not level 3.
+    let room = (memory::estimate(input_faces, base_faces, 2)
+        + memory::estimate(input_faces, base_faces, 3))
+        / 2.0;
+    let mut opts = Options {
+        memory_limit: Some(room as u64),
+        ..Options::default()
+    };
+    opts.wrap.levels = levels;
+    let e = match shrinkwrap::remesh(mesh.clone(), &opts, &CpuKernels, &|_, _, _| {}) {
+        Err(e) => e,
+        Ok(_) => panic!("a run over the limit was not refused"),
+    };
+    let Error::TooLarge {
+        fits, given, faces, ..
+    } = &e
+    else {
+        panic!("wrong error: {e}")
+    };
+    assert_eq!(*fits, Some(2));
+    assert!(*given);
+    assert_eq!(*faces, base_faces as u64 * 4u64.pow(levels));
+    assert_eq!(e.kind(), "too_large");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("use --levels 2 or fewer") && msg.contains("--memory-limit"),
+        "{msg}"
+    );
+    // With room for every level, the same run goes through and gives the same result.
+    opts.memory_limit = Some(memory::estimate(input_faces, base_faces, levels) as u64 + 1);
+    let r = shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    assert_eq!(r.finest().positions, plain.finest().positions);
+    // Above the input's share, the estimate grows with the output: fourfold per level.
+    let e = |l| memory::estimate(input_faces, base_faces, l) - memory::estimate(input_faces, 0, 0);
+    assert!((e(4) / e(3) - 4.0).abs() < 1e-9, "{} {}", e(3), e(4));
+}
