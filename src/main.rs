@@ -205,7 +205,7 @@ struct Common {
     canonical_order: bool,
     /// Do not snap the finest level onto the input's corners and tips. By default, vertices
     /// of M farther than the coverage bound from S_m get the nearest corner of S_m moved onto
-    /// them where the faces around it stay well shaped (knight: Hausdorff 0.98% → 0.69%).
+    /// them where the faces around it stay well shaped (knight: Hausdorff 0.98% → 0.65%).
     #[arg(long)]
     no_snap: bool,
     /// Memory the run may use, in GiB [default: what the system has available]. A run whose

@@ -71,9 +71,15 @@ pub struct WrapOptions {
     /// spot 20.4° → 22.0° (both on sampled bases); armadillo, horse and knight the same to
     /// within noise).
     pub surface_steps: u32,
-    /// Relaxation steps on the finest level, when it is a surface level. Default 30 (60
-    /// changed the angles by noise and took horse's Hausdorff distance from 0.99% to 1.003%,
-    /// for twice the time of the most expensive level).
+    /// Relaxation steps on the finest level, when it is a surface level. Default 20. Measured
+    /// at level 5, 30 → 20 (Hausdorff; faces under 5°; folded edges): knight 0.69% → 0.65%,
+    /// 580 → 553, 27 → 29; scorpion 0.98% → 0.77%, 26674 → 26899, 3763 → 3747; horse 0.95%
+    /// → 0.94%, 80 → 75, 5 → 6; armadillo 0.47% → 0.47%, 460 → 478, 32 → 26; spot 0.26% →
+    /// 0.27%, hammer 0.26% → 0.26%, fandisk 0.33% → 0.32%, igea the same, 1st-percentile
+    /// angles within 0.2°. Armadillo at level 6 took 24.0 s and 25.8 s with 30, 21.0 s and
+    /// 21.9 s with 20 (alternated; level 6 9.1 → 7.4 s; Hausdorff 0.39% → 0.37%, faces under
+    /// 5° 2177 → 2151, folded edges 22 → 35). 60 changed the angles by noise and took horse's
+    /// Hausdorff distance from 0.99% to 1.003%, for twice the time of the most expensive level.
     pub finest_surface_steps: u32,
     /// Weight of the shape term (equilateral targets) against the density-weighted umbrella
     /// in the surface relaxation, 0..1. The umbrella alone is affine-invariant and keeps the
@@ -145,7 +151,7 @@ impl Default for WrapOptions {
             sphere_steps: 24,
             sphere_shape_sweeps: 0,
             surface_steps: 60,
-            finest_surface_steps: 30,
+            finest_surface_steps: 20,
             surface_shape: 0.5,
             surface_leash: 0.0,
             repair_sweeps: 30,

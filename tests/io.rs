@@ -117,6 +117,19 @@ fn unsupported_extension_and_missing_file() {
         read_mesh(Path::new("/nonexistent/x.obj")),
         Err(Error::Io { .. })
     ));
+    // A folder (even one named like a mesh) is named as such, with what to do instead.
+    let dir = tempfile::tempdir().unwrap();
+    let folder = dir.path().join("meshes.obj");
+    std::fs::create_dir(&folder).unwrap();
+    for p in [dir.path(), folder.as_path()] {
+        let e = read_mesh(p).err().expect("a folder is refused");
+        assert!(matches!(e, Error::Io { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("it is a folder") && msg.contains("shrinkwrap batch"),
+            "{msg}"
+        );
+    }
 }
 
 #[test]

@@ -589,7 +589,7 @@ fn every_real_mesh_remeshes_to_level_5() {
         check_base_choice(name, s);
         check_thin_parts(name, s);
         // Regression bounds, a little looser than the goals (see README "Results": the
-        // Hausdorff goal of 1% is met on all eight, knight and scorpion at 0.98%).
+        // Hausdorff goal of 1% is met on all eight, horse the closest at 0.94%).
         assert!(d.hausdorff < 0.0115, "{name}: Hausdorff {}", d.hausdorff);
         assert!(d.rms < 0.0015, "{name}: RMS {}", d.rms);
         // The patch-area goal (0.35) is met on all eight, scorpion the closest at 0.33.

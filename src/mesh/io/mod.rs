@@ -62,6 +62,14 @@ impl Format {
 
 /// Read a mesh by extension (.obj, .ply, .off, .stl; case-insensitive).
 pub fn read_mesh(path: &Path) -> Result<Loaded> {
+    if path.is_dir() {
+        return Err(Error::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(
+                "it is a folder; give a mesh file (for every mesh in a folder: shrinkwrap batch IN_DIR OUT_DIR)",
+            ),
+        });
+    }
     let format = Format::of_path(path)?;
     let bytes = std::fs::read(path).map_err(|source| Error::Io {
         path: path.to_path_buf(),
