@@ -122,7 +122,7 @@ fn unsupported_extension_and_missing_file() {
     let folder = dir.path().join("meshes.obj");
     std::fs::create_dir(&folder).unwrap();
     for p in [dir.path(), folder.as_path()] {
-        let e = read_mesh(p).err().expect("a folder is refused");
+        let e = read_mesh(p).expect_err("a folder is refused");
         assert!(matches!(e, Error::Io { .. }), "{e}");
         let msg = e.to_string();
         assert!(
