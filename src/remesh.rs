@@ -149,6 +149,7 @@ pub fn remesh(
             .push("renumbered the input's vertices and faces by position (canonical order)".into());
     }
     let shift = recentre(&mut mesh);
+    let scale = rescale(&mut mesh);
     timings.validate = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
@@ -228,6 +229,10 @@ pub fn remesh(
             "{fallbacks} vertex moves or edge projections fell back (to the sphere domain, or to staying put); per level in the report"
         ));
     }
+    let mut distances = distances;
+    if let Some(d) = distances.as_mut() {
+        d.diagonal /= scale;
+    }
     let summary = Summary {
         input_vertices,
         input_faces,
@@ -257,13 +262,16 @@ pub fn remesh(
         seconds: timings,
         notes,
     };
-    if shift != glam::DVec3::ZERO {
+    if shift != glam::DVec3::ZERO || scale != 1.0 {
         for level in hierarchy
             .levels
             .iter_mut()
             .chain(std::iter::once(&mut mesh))
         {
-            level.positions.iter_mut().for_each(|p| *p += shift);
+            level
+                .positions
+                .iter_mut()
+                .for_each(|p| *p = *p / scale + shift);
         }
     }
     Ok(Remeshed {
@@ -320,6 +328,25 @@ pub fn recentre(mesh: &mut TriMesh) -> glam::DVec3 {
     }
     mesh.positions.iter_mut().for_each(|p| *p -= centre);
     centre
+}
+
+/// Scale M (already centred by [`recentre`]) by a power of two to a bounding-box diagonal
+/// near 1 when its diagonal is outside [1/64, 64], and return the factor (1 when M is left as
+/// it is). The kernels work in f32 with a few absolute floors (a smallest edge length, a
+/// smallest determinant), and their energies take lengths to the fourth power, which
+/// overflow f32 above about 1e9 and lose precision below about 1e-9: spot.obj scaled by
+/// 1e12 went to Hausdorff 1.59% and a 1st-percentile angle of 0.3° at level 4 (0.33% and
+/// 25.2° as it is), scaled by 1e-9 to 0.84%. A power of two scales every coordinate exactly,
+/// in f64 and in f32, so the result is the one at the scaled size, exactly scaled back.
+pub fn rescale(mesh: &mut TriMesh) -> f64 {
+    let (lo, hi) = mesh.bounds();
+    let diagonal = (hi - lo).length();
+    if !diagonal.is_normal() || (1.0 / 64.0..=64.0).contains(&diagonal) {
+        return 1.0;
+    }
+    let scale = 2f64.powi(-diagonal.log2().round() as i32);
+    mesh.positions.iter_mut().for_each(|p| *p *= scale);
+    scale
 }
 
 /// One candidate base mesh, as measured at the probe level.

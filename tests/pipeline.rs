@@ -119,6 +119,59 @@ fn a_mesh_far_from_the_origin_keeps_its_accuracy() {
     assert!((moved - shift).length() < 1e-6, "recentred by {moved}");
 }
 
+/// A mesh at any scale gives the result of the same mesh at unit size, scaled: far outside
+/// [1/64, 64] the run rescales it by a power of two (exact in f64 and f32) for the f32
+/// kernels, whose energies overflow or underflow there, and scales the output back.
+#[test]
+fn a_mesh_at_any_scale_gives_the_same_result_scaled() {
+    let unit = shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 3);
+    let scaled = |k: i32| {
+        let mut m = unit.clone();
+        m.positions.iter_mut().for_each(|p| *p *= 2f64.powi(k));
+        m
+    };
+    // The diagonal is about 4.6: a quarter of it is inside [1/64, 64] and left as it is,
+    // and 2^±40 times it is brought back to that quarter.
+    let quarter = run(scaled(-2), 3);
+    check_hierarchy("ellipsoid / 4", &quarter);
+    for k in [-40, 40] {
+        let r = run(scaled(k), 3);
+        check_hierarchy(&format!("ellipsoid × 2^{k}"), &r);
+        let back = 2f64.powi(k + 2);
+        for (level, (a, b)) in quarter
+            .hierarchy
+            .levels
+            .iter()
+            .zip(&r.hierarchy.levels)
+            .enumerate()
+        {
+            assert_eq!(a.faces, b.faces, "2^{k}, level {level}");
+            assert!(
+                a.positions
+                    .iter()
+                    .zip(&b.positions)
+                    .all(|(p, q)| *p * back == *q),
+                "2^{k}, level {level}: not the quarter-size result scaled"
+            );
+        }
+        let (dq, dr) = (
+            quarter.summary.distances.as_ref().unwrap(),
+            r.summary.distances.as_ref().unwrap(),
+        );
+        assert_eq!(dq.hausdorff, dr.hausdorff, "2^{k}");
+        assert_eq!(
+            dq.diagonal * back,
+            dr.diagonal,
+            "2^{k}: diagonal in input units"
+        );
+        assert_eq!(
+            r.input.positions,
+            scaled(k).positions,
+            "2^{k}: input comes back"
+        );
+    }
+}
+
 /// A mesh of a few faces still gets a small base with equal cells: its faces are sampled
 /// finely enough for the cell areas (one sample per face grew a cube's base to the 128-face
 /// cap with cells far from equal).
