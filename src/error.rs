@@ -96,17 +96,7 @@ pub enum Error {
         } else {
             format!("and {} is available", gib(*limit))
         },
-        {
-            let more = if *given {
-                "a larger --memory-limit"
-            } else {
-                "run where there is more memory"
-            };
-            match fits {
-                Some(l) => format!("use --levels {l} or fewer, or {more}"),
-                None => format!("use {more}").replace("use run", "run"),
-            }
-        }
+        too_large_advice(*fits, *given)
     )]
     TooLarge {
         levels: u32,
@@ -175,6 +165,19 @@ impl Error {
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// What to do about [`Error::TooLarge`].
+fn too_large_advice(fits: Option<u32>, given: bool) -> String {
+    let more = if given {
+        "give a larger --memory-limit"
+    } else {
+        "run where there is more memory"
+    };
+    match fits {
+        Some(l) => format!("use --levels {l} or fewer, or {more}"),
+        None => more.to_string(),
+    }
+}
 
 /// A byte count in GiB: whole GiB from 10, one decimal from 1, two below.
 fn gib(bytes: u64) -> String {
