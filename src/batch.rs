@@ -281,10 +281,11 @@ pub fn run(
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let threads = (cores / opts.jobs).max(1);
     // And an equal share of the memory.
+    let sharing = opts.jobs.min(files.len()).max(1);
     let memory = opts
         .memory_limit
         .or_else(crate::memory::available)
-        .map(|m| m / opts.jobs.min(files.len()).max(1) as u64);
+        .map(|m| m / sharing as u64);
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let rows: Mutex<Vec<Option<Row>>> = Mutex::new(vec![None; files.len()]);
@@ -302,6 +303,7 @@ pub fn run(
                         opts,
                         threads,
                         memory,
+                        sharing,
                     };
                     let row = job.run();
                     let d = done.fetch_add(1, Ordering::Relaxed) + 1;
@@ -357,6 +359,8 @@ struct Job<'a> {
     threads: usize,
     /// This child's share of the memory, bytes (passed as `--memory-limit`).
     memory: Option<u64>,
+    /// How many children share the memory.
+    sharing: usize,
 }
 
 /// The name of the marker file that a finished output folder holds.
@@ -582,7 +586,14 @@ impl Job<'_> {
             .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
         {
             let kind = err["kind"].as_str().unwrap_or("error");
-            let message = err["message"].as_str().unwrap_or("").to_string();
+            let mut message = err["message"].as_str().unwrap_or("").to_string();
+            // The child's limit is this batch's share; say so, and what else helps.
+            if kind == "too_large" && self.sharing > 1 {
+                message.push_str(&format!(
+                    " (the limit is this mesh's share, 1/{}, of the batch's memory; fewer --jobs give each mesh more)",
+                    self.sharing
+                ));
+            }
             return fail(kind, message);
         }
         let tail = std::fs::read_to_string(&stderr_path)

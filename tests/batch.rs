@@ -448,12 +448,24 @@ fn memory_limit_is_shared_among_the_children() {
     let row = &rows["cube.obj"];
     assert_eq!(row.status, "too_large", "{row:?}");
     assert!(row.message.contains("or fewer"), "{row:?}");
-    // Within the limit the same mesh converts.
+    // One mesh has the whole limit to itself: no word of sharing it.
+    assert!(!row.message.contains("fewer --jobs"), "{row:?}");
+    // Two meshes at once share it, and the message says so.
+    std::fs::copy(input.join("cube.obj"), input.join("cube2.obj")).unwrap();
+    let out = tmp.path().join("two");
+    let o = run_batch(&input, &out, &["--levels", "8", "--memory-limit", "0.002"]);
+    assert_eq!(o.status.code(), Some(1));
+    let row = &rows_by_path(&out.join("summary.csv"))["cube2.obj"];
+    assert_eq!(row.status, "too_large", "{row:?}");
+    assert!(
+        row.message.contains("1/2") && row.message.contains("fewer --jobs"),
+        "{row:?}"
+    );
+    // Within the limit the meshes convert.
     let out = tmp.path().join("ok");
     let o = run_batch(&input, &out, &["--levels", "2", "--memory-limit", "1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        rows_by_path(&out.join("summary.csv"))["cube.obj"].status,
-        "ok"
-    );
+    for row in rows_by_path(&out.join("summary.csv")).values() {
+        assert_eq!(row.status, "ok", "{row:?}");
+    }
 }
