@@ -535,7 +535,7 @@ impl Job<'_> {
         }
         if let Some(m) = self.memory {
             cmd.arg("--memory-limit")
-                .arg(format!("{:.6}", m as f64 / (1u64 << 30) as f64));
+                .arg(format!("{:.6}", m as f64 / crate::memory::GIB));
         }
         if std::env::var_os("RAYON_NUM_THREADS").is_none() {
             cmd.env("RAYON_NUM_THREADS", self.threads.to_string());

@@ -181,7 +181,7 @@ fn too_large_advice(fits: Option<u32>, given: bool) -> String {
 
 /// A byte count in GiB: whole GiB from 10, one decimal from 1, two below.
 fn gib(bytes: u64) -> String {
-    let g = bytes as f64 / (1u64 << 30) as f64;
+    let g = bytes as f64 / crate::memory::GIB;
     if g >= 10.0 {
         format!("{g:.0} GiB")
     } else if g >= 1.0 {

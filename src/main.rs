@@ -769,7 +769,7 @@ fn gib_limit(gib: Option<f64>) -> Result<Option<u64>> {
         Some(g) if !(g.is_finite() && g > 0.0) => {
             bail!("invalid option: --memory-limit {g}: give a positive number of GiB")
         }
-        g => Ok(g.map(|g| (g * (1u64 << 30) as f64) as u64)),
+        g => Ok(g.map(|g| (g * shrinkwrap::memory::GIB) as u64)),
     }
 }
 

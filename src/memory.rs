@@ -4,12 +4,15 @@
 
 use crate::{Error, Result};
 
+/// Bytes in a GiB, the unit of `--memory-limit` and of the messages.
+pub const GIB: f64 = (1u64 << 30) as f64;
+
 /// Peak resident memory per face of S_m (all levels kept, the report's metrics and the output
 /// included), and per face of M (its BVHs, the sphere map, the coverage bookkeeping). Both are
 /// below what was measured, so that the estimate refuses only what cannot fit. Peak RSS on
 /// the 2-core machine of BENCHMARKS.md (output faces, input faces: peak, estimate): spot.obj
-/// at level 7 (1.18M, 5.9k: 712 MB and 743 MB in two sessions, 570 MB) and level 8 (4.72M, 5.9k: 2.56 GB, 2.27 GB);
-/// armadillo.obj at level 6 (295k, 86k: 253 MB, 193 MB); horse.ply at level 7 (393k, 97k:
+/// at level 7 (1.18M, 5.9k: 712 MB and 743 MB in two sessions, 570 MB) and level 8 (4.72M,
+/// 5.9k: 2.56 GB, 2.27 GB); armadillo.obj at level 6 (295k, 86k: 253 MB, 193 MB); horse.ply at level 7 (393k, 97k:
 /// 302 MB, 247 MB); scorpion.obj (131k, 100k: 155 MB, 123 MB) and igea.ply (74k, 269k:
 /// 226 MB, 197 MB) at level 5.
 pub const BYTES_PER_OUTPUT_FACE: f64 = 480.0;

@@ -209,7 +209,12 @@ pub fn remesh(
     let t = Instant::now();
     progress("metrics", 0, 1);
     let finest = hierarchy.levels.last().expect("level 0 exists");
-    let distances = (!opts.skip_metrics).then(|| metrics::surface_distances(&mesh, finest));
+    // In M's own units: undo `rescale` on the diagonal (the distances are relative to it).
+    let distances = (!opts.skip_metrics).then(|| {
+        let mut d = metrics::surface_distances(&mesh, finest);
+        d.diagonal /= scale;
+        d
+    });
     let angles = metrics::angle_stats(finest);
     let folded_edges = metrics::folded_edges(finest, -0.5);
     let patch_area_cv = patch_area_cv(finest, base.faces.len());
@@ -228,10 +233,6 @@ pub fn remesh(
         notes.push(format!(
             "{fallbacks} vertex moves or edge projections fell back (to the sphere domain, or to staying put); per level in the report"
         ));
-    }
-    let mut distances = distances;
-    if let Some(d) = distances.as_mut() {
-        d.diagonal /= scale;
     }
     let summary = Summary {
         input_vertices,
