@@ -86,8 +86,15 @@ fn main() {
             Ok(r) => {
                 let s = &r.summary;
                 let d = s.distances.as_ref().expect("measured");
+                let kept = s.second_opinions.iter().find(|f| f.kept);
+                let second = match kept {
+                    None => String::new(),
+                    Some(f) => {
+                        format!(" ({} finished, {:?} kept)", s.second_opinions.len(), f.role)
+                    }
+                };
                 println!(
-                    "{path} pose {seed}: base {} {} Hausdorff {:.3}% RMS {:.4}% p1 {:.1}° <5°: {} folds {} patch CV {:.3} ({:.1} s)",
+                    "{path} pose {seed}: base {} {}{second} Hausdorff {:.3}% RMS {:.4}% p1 {:.1}° <5°: {} folds {} patch CV {:.3} ({:.1} s)",
                     s.base_faces,
                     s.base_strategy.name(),
                     d.hausdorff * 100.0,

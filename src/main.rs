@@ -208,6 +208,13 @@ struct Common {
     /// them where the faces around it stay well shaped (knight: Hausdorff 0.98% → 0.65%).
     #[arg(long)]
     no_snap: bool,
+    /// Write the chosen base's result even when it misses a fidelity goal (Hausdorff distance
+    /// over 1% of the diagonal, RMS over 0.1%, or patch-area CV over 0.35). By default the
+    /// base choice's runner-up is then finished as well, and a sampled base of 128 faces if a
+    /// goal is still missed; the result meeting the most goals is written (the report's
+    /// `second_opinions`).
+    #[arg(long)]
+    no_second_opinion: bool,
     /// Memory the run may use, in GiB [default: what the system has available]. A run whose
     /// estimate is larger is refused once the base mesh is chosen, with the levels that fit.
     #[arg(long, value_name = "GIB")]
@@ -748,6 +755,7 @@ fn run_remesh(
     opts.wrap.sphere_shape_sweeps = common.shape_sweeps;
     opts.canonical_order = common.canonical_order;
     opts.wrap.snap = !common.no_snap;
+    opts.skip_second_opinions = common.no_second_opinion;
     opts.memory_limit = gib_limit(common.memory_limit)?;
     let bar = Bars::new(!common.quiet && std::io::stderr().is_terminal());
     let progress = |stage: &str, done: usize, total: usize| bar.update(stage, done, total);
@@ -932,8 +940,17 @@ fn print_summary(result: &Remeshed, output: &Path) {
         s.sphere_flips
     );
     let t = &s.seconds;
+    let second = match s.second_opinions.len() {
+        0 => String::new(),
+        n => format!(
+            ", {} more {} {:.2}s",
+            n - 1,
+            if n == 2 { "base" } else { "bases" },
+            t.second_opinions
+        ),
+    };
     eprintln!(
-        "time: validate {:.2}s, sphere {:.2}s, base {:.2}s (choice {:.2}s), shrink wrap {:.2}s, metrics {:.2}s; backend {}",
+        "time: validate {:.2}s, sphere {:.2}s, base {:.2}s (choice {:.2}s), shrink wrap {:.2}s, metrics {:.2}s{second}; backend {}",
         t.validate, t.parameterize, t.base_mesh, t.base_choice, t.shrink_wrap, t.metrics, s.backend
     );
 }

@@ -1,5 +1,7 @@
 //! The whole method, stage by stage: validate M, parameterize it over the sphere (Sect. 6),
-//! grow the base mesh (Sect. 6), shrink-wrap level by level (Sect. 4, 7), and measure.
+//! grow the base mesh (Sect. 6), shrink-wrap level by level (Sect. 4, 7), and measure. Where
+//! the result misses a fidelity goal, other bases are finished too and the best result is
+//! kept ([`Summary::second_opinions`]; not in the paper).
 
 use crate::base::{self, BaseMesh, BaseOptions, BaseStrategy};
 use crate::kernels::Kernels;
@@ -31,6 +33,9 @@ pub struct Options {
     /// base is chosen if its estimate ([`crate::memory::estimate`]) is larger. Default `None`:
     /// what the system has available ([`crate::memory::available`]).
     pub memory_limit: Option<u64>,
+    /// Do not finish other bases when the result misses a fidelity goal
+    /// ([`Summary::second_opinions`]). Default false.
+    pub skip_second_opinions: bool,
 }
 
 /// Seconds spent in each stage.
@@ -43,6 +48,8 @@ pub struct Timings {
     pub base_choice: f64,
     pub shrink_wrap: f64,
     pub metrics: f64,
+    /// Finishing and measuring other bases ([`Summary::second_opinions`]); 0 when none was.
+    pub second_opinions: f64,
 }
 
 /// Everything a run measured.
@@ -74,6 +81,12 @@ pub struct Summary {
     /// and the option was on; the repair is kept on every level if this meets as many
     /// fidelity goals as the chosen candidate's probe.
     pub repair_probe: Option<BaseCandidate>,
+    /// When the chosen base's result missed a fidelity goal on the finest level: that result
+    /// and the others finished after it (the base choice's runner-up, then a sampled base of
+    /// [`LARGER_SAMPLED_FACES`] faces, each while a goal was still missed), `kept` marking
+    /// the one written. Empty when the chosen base met every fidelity goal, or when there was
+    /// no other base to finish.
+    pub second_opinions: Vec<FinishedBase>,
     pub base_splits: usize,
     /// Coefficient of variation of the base cells' areas on M, at the end of the base stage.
     pub base_cell_area_cv: f64,
@@ -93,6 +106,167 @@ pub struct Summary {
     pub per_level: Vec<LevelStats>,
     pub seconds: Timings,
     pub notes: Vec<String>,
+}
+
+impl Summary {
+    /// What the written result met of the goals.
+    pub fn goals(&self) -> FinestGoals {
+        FinestGoals {
+            distances: self.distances,
+            angles: self.angles,
+            folded_edges: self.folded_edges,
+            patch_area_cv: self.patch_area_cv,
+        }
+    }
+}
+
+/// The goals of the issue as measured on a finest level: the fidelity goals (Hausdorff
+/// distance, RMS distance, patch-area CV) and the shape goals (1st-percentile angle, no angle
+/// under 5°, no folded edge).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FinestGoals {
+    pub distances: Option<Distances>,
+    pub angles: AngleStats,
+    pub folded_edges: usize,
+    pub patch_area_cv: f64,
+}
+
+impl FinestGoals {
+    /// The number of fidelity goals.
+    pub const FIDELITY: u32 = 3;
+
+    fn measure(finest: &TriMesh, base_faces: usize, distances: Option<Distances>) -> Self {
+        FinestGoals {
+            distances,
+            angles: metrics::angle_stats(finest),
+            folded_edges: metrics::folded_edges(finest, -0.5),
+            patch_area_cv: patch_area_cv(finest, base_faces),
+        }
+    }
+
+    fn hausdorff(&self) -> f64 {
+        self.distances
+            .as_ref()
+            .map_or(f64::INFINITY, |d| d.hausdorff)
+    }
+
+    fn rms(&self) -> f64 {
+        self.distances.as_ref().map_or(f64::INFINITY, |d| d.rms)
+    }
+
+    /// Fidelity goals met: Hausdorff ≤ [`HAUSDORFF_GOAL`], RMS ≤ [`RMS_GOAL`], patch-area CV
+    /// ≤ [`PATCH_CV_GOAL`].
+    pub fn fidelity_met(&self) -> u32 {
+        u32::from(self.hausdorff() <= HAUSDORFF_GOAL)
+            + u32::from(self.rms() <= RMS_GOAL)
+            + u32::from(self.patch_area_cv <= PATCH_CV_GOAL)
+    }
+
+    /// Shape goals met: 1st-percentile angle ≥ [`SHAPE_GOAL_DEG`], no angle under 5°, no
+    /// folded edge.
+    pub fn shape_met(&self) -> u32 {
+        u32::from(self.angles.p1_deg >= SHAPE_GOAL_DEG)
+            + u32::from(self.angles.below_5deg == 0)
+            + u32::from(self.folded_edges == 0)
+    }
+
+    /// More fidelity goals, then more shape goals, then the smaller Hausdorff distance.
+    pub fn better_than(&self, other: &FinestGoals) -> bool {
+        (self.fidelity_met().cmp(&other.fidelity_met()))
+            .then(self.shape_met().cmp(&other.shape_met()))
+            .then(other.hausdorff().total_cmp(&self.hausdorff()))
+            .is_gt()
+    }
+
+    /// The fidelity goals missed, in words.
+    fn misses(&self) -> String {
+        let mut out = Vec::new();
+        if self.hausdorff() > HAUSDORFF_GOAL {
+            out.push(format!(
+                "the Hausdorff goal ({:.2}%)",
+                self.hausdorff() * 100.0
+            ));
+        }
+        if self.rms() > RMS_GOAL {
+            out.push(format!("the RMS goal ({:.3}%)", self.rms() * 100.0));
+        }
+        if self.patch_area_cv > PATCH_CV_GOAL {
+            out.push(format!(
+                "the patch-area goal (CV {:.2})",
+                self.patch_area_cv
+            ));
+        }
+        out.join(" and ")
+    }
+
+    fn misses_or_none(&self) -> String {
+        match self.misses() {
+            m if m.is_empty() => format!(
+                "Hausdorff {:.2}%, every fidelity goal met",
+                self.hausdorff() * 100.0
+            ),
+            m => format!("misses {m}"),
+        }
+    }
+}
+
+/// Why a base was finished to the finest level ([`Summary::second_opinions`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FinishedRole {
+    /// The base choice's winner.
+    Chosen,
+    /// The base choice's runner-up ([`BaseChoice::runner_up`]).
+    RunnerUp,
+    /// A sampled base of [`LARGER_SAMPLED_FACES`] faces, where the sampled candidate was
+    /// smaller (no `--base-faces`, `--base auto`).
+    LargerSampled,
+}
+
+impl FinishedRole {
+    fn describe(self) -> &'static str {
+        match self {
+            FinishedRole::Chosen => "the chosen base",
+            FinishedRole::RunnerUp => "the runner-up base",
+            FinishedRole::LargerSampled => "a larger sampled base",
+        }
+    }
+}
+
+/// A base finished to the finest level, and what its result met.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct FinishedBase {
+    pub role: FinishedRole,
+    pub strategy: BaseStrategy,
+    pub base_faces: usize,
+    pub pinned: bool,
+    pub flips: usize,
+    pub goals: FinestGoals,
+    /// This result is the one written: it is better than every other by
+    /// [`FinestGoals::better_than`] (the first of equals).
+    pub kept: bool,
+}
+
+/// One line for the notes: what the chosen base missed, what was finished after it, and
+/// which was kept.
+fn describe_second_opinions(finished: &[FinishedBase]) -> String {
+    let one = |f: &FinishedBase| {
+        format!(
+            "{} ({}, {} faces): {}{}",
+            f.role.describe(),
+            f.strategy.name(),
+            f.base_faces,
+            f.goals.misses_or_none(),
+            if f.kept { ", kept" } else { "" }
+        )
+    };
+    let rest: Vec<String> = finished[1..].iter().map(one).collect();
+    format!(
+        "{} missed a fidelity goal, so more bases were finished; {}; {}",
+        finished[0].role.describe(),
+        one(&finished[0]),
+        rest.join("; ")
+    )
 }
 
 /// The result of a run.
@@ -181,10 +355,11 @@ pub fn remesh(
     let t = Instant::now();
     let BaseChoice {
         mut wrapping,
-        base,
-        strategy: base_strategy,
+        mut base,
+        strategy: mut base_strategy,
         candidates: base_candidates,
         repair_probe,
+        runner_up,
     } = choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
     timings.base_choice = t.elapsed().as_secs_f64();
     crate::memory::check(
@@ -193,10 +368,10 @@ pub fn remesh(
         opts.wrap.levels,
         opts.memory_limit,
     )?;
-    let base_pinned = wrapping.opts.pin_base;
-    let repair_every_level = wrapping.opts.repair_every_level;
+    let mut base_pinned = wrapping.opts.pin_base;
+    let mut repair_every_level = wrapping.opts.repair_every_level;
     let snap = wrapping.opts.snaps();
-    let base_flips = base_candidates
+    let mut base_flips = base_candidates
         .iter()
         .find(|c| c.chosen)
         .map_or(0, |c| c.flips);
@@ -208,22 +383,137 @@ pub fn remesh(
 
     let t = Instant::now();
     progress("metrics", 0, 1);
-    let finest = hierarchy.levels.last().expect("level 0 exists");
     // In M's own units: undo `rescale` on the diagonal (the distances are relative to it).
-    let distances = (!opts.skip_metrics).then(|| {
-        let mut d = metrics::surface_distances(&mesh, finest);
-        d.diagonal /= scale;
-        d
-    });
-    let angles = metrics::angle_stats(finest);
-    let folded_edges = metrics::folded_edges(finest, -0.5);
-    let patch_area_cv = patch_area_cv(finest, base.faces.len());
+    let measure = |hierarchy: &Hierarchy, base_faces: usize| {
+        let finest = hierarchy.levels.last().expect("level 0 exists");
+        let distances = (!opts.skip_metrics).then(|| {
+            let mut d = metrics::surface_distances(&mesh, finest);
+            d.diagonal /= scale;
+            d
+        });
+        FinestGoals::measure(finest, base_faces, distances)
+    };
+    let mut goals = measure(&hierarchy, base.faces.len());
+    timings.metrics = t.elapsed().as_secs_f64();
+
+    // A result that misses a fidelity goal gets second opinions: the base choice's runner-up,
+    // then a larger sampled base, each finished while a goal is still missed; the result
+    // meeting the most goals is kept.
+    let mut second_opinions = Vec::new();
+    if !opts.skip_second_opinions
+        && goals.distances.is_some()
+        && goals.fidelity_met() < FinestGoals::FIDELITY
+    {
+        let t = Instant::now();
+        let mut finished = vec![FinishedBase {
+            role: FinishedRole::Chosen,
+            strategy: base_strategy,
+            base_faces: base.faces.len(),
+            pinned: base_pinned,
+            flips: base_flips,
+            goals,
+            kept: true,
+        }];
+        let largest_sampled = base_candidates
+            .iter()
+            .filter(|c| c.strategy == BaseStrategy::Sample)
+            .map(|c| c.base_faces)
+            .max();
+        let mut runner_up = runner_up;
+        for role in [FinishedRole::RunnerUp, FinishedRole::LargerSampled] {
+            if goals.fidelity_met() == FinestGoals::FIDELITY {
+                break;
+            }
+            let other = match role {
+                FinishedRole::RunnerUp => runner_up.take(),
+                _ if opts.base.strategy == BaseStrategy::Auto
+                    && opts.base.target_faces.is_none()
+                    && largest_sampled.is_some_and(|f| f < LARGER_SAMPLED_FACES) =>
+                {
+                    base::build_sampled(&mesh, &map.points, LARGER_SAMPLED_FACES, &opts.base).map(
+                        |b| OtherBase {
+                            base: b,
+                            strategy: BaseStrategy::Sample,
+                            pinned: false,
+                            flips: 0,
+                        },
+                    )
+                }
+                _ => None,
+            };
+            let Some(other) = other else { continue };
+            if crate::memory::check(
+                input_faces,
+                base.faces.len() + other.base.faces.len(),
+                opts.wrap.levels,
+                opts.memory_limit,
+            )
+            .is_err()
+            {
+                notes.push(format!(
+                    "not memory enough to finish {} ({} faces) beside the result",
+                    role.describe(),
+                    other.base.faces.len()
+                ));
+                break;
+            }
+            let wrap_opts = WrapOptions {
+                pin_base: other.pinned,
+                ..opts.wrap.clone()
+            };
+            let mut w = Wrapping::new(kernels, &surfaces, &other.base, &wrap_opts)?;
+            let stage = format!("shrink wrap ({})", role.describe());
+            w.advance_to(wrap_opts.levels, &|_, done, total| {
+                progress(&stage, done, total)
+            });
+            let other_hierarchy = w.finish();
+            progress("metrics", 0, 1);
+            let other_goals = measure(&other_hierarchy, other.base.faces.len());
+            let kept = other_goals.better_than(&goals);
+            finished.push(FinishedBase {
+                role,
+                strategy: other.strategy,
+                base_faces: other.base.faces.len(),
+                pinned: other.pinned,
+                flips: other.flips,
+                goals: other_goals,
+                kept,
+            });
+            if kept {
+                finished
+                    .iter_mut()
+                    .rev()
+                    .skip(1)
+                    .for_each(|f| f.kept = false);
+                hierarchy = other_hierarchy;
+                base = other.base;
+                base_strategy = other.strategy;
+                base_pinned = other.pinned;
+                base_flips = other.flips;
+                repair_every_level = wrap_opts.repair_every_level;
+                goals = other_goals;
+            }
+        }
+        if finished.len() > 1 {
+            notes.push(describe_second_opinions(&finished));
+            second_opinions = finished;
+            timings.second_opinions = t.elapsed().as_secs_f64();
+        }
+    }
+    let t = Instant::now();
     let thin_parts = (!opts.skip_metrics)
         .then(|| ThinParts::measure(&mesh, &surfaces.surface_bvh).report(base.faces.len()));
     if let Some(hint) = thin_parts.and_then(|t| t.hint(base.faces.len())) {
         notes.push(hint);
     }
-    timings.metrics = t.elapsed().as_secs_f64();
+    timings.metrics += t.elapsed().as_secs_f64();
+    let FinestGoals {
+        distances,
+        angles,
+        folded_edges,
+        patch_area_cv,
+    } = goals;
+    let finest = hierarchy.levels.last().expect("level 0 exists");
     let fallbacks: usize = hierarchy
         .stats
         .iter()
@@ -249,6 +539,7 @@ pub fn remesh(
         snap,
         repair_every_level,
         repair_probe,
+        second_opinions,
         base_splits: base.splits,
         base_cell_area_cv: base.cell_area_cv,
         patch_area_cv,
@@ -390,6 +681,14 @@ pub const HAUSDORFF_GOAL: f64 = 0.01;
 /// The 1st-percentile minimum angle (degrees) a result should reach.
 pub const SHAPE_GOAL_DEG: f64 = 20.0;
 
+/// The size of the sampled base finished when the chosen base and the runner-up both miss a
+/// fidelity goal and the sampled candidate was smaller (the grown base's upper limit; knight
+/// and scorpion choose bases of this size in the files' poses).
+pub const LARGER_SAMPLED_FACES: usize = 128;
+
+/// The RMS distance (relative to M's diagonal) a result should stay within.
+pub const RMS_GOAL: f64 = 0.001;
+
 /// The coefficient of variation of the base-patch areas a result should stay within.
 pub const PATCH_CV_GOAL: f64 = 0.35;
 
@@ -444,6 +743,20 @@ pub struct BaseChoice<'a> {
     pub candidates: Vec<BaseCandidate>,
     /// The winner probed with the repair after every level (see `Summary::repair_probe`).
     pub repair_probe: Option<BaseCandidate>,
+    /// The best of the other candidates, finished as well when the winner misses a fidelity
+    /// goal on the finest level ([`Summary::second_opinions`]).
+    pub runner_up: Option<OtherBase>,
+}
+
+/// A base to finish besides the chosen one ([`Summary::second_opinions`]): the candidate
+/// ranked second by [`choose_base`] (a different base from the winner's, as probed, with its
+/// intrinsic flips, pinned or not), or a larger sampled base.
+#[derive(Clone, Debug)]
+pub struct OtherBase {
+    pub base: BaseMesh,
+    pub strategy: BaseStrategy,
+    pub pinned: bool,
+    pub flips: usize,
 }
 
 /// Shrink-wrap every candidate base to the probe level and keep the best among those whose
@@ -499,6 +812,7 @@ pub fn choose_base<'a>(
             strategy,
             candidates: Vec::new(),
             repair_probe: None,
+            runner_up: None,
         });
     }
     let reference = metrics::ClosestPoint::new(mesh);
@@ -580,18 +894,21 @@ pub fn choose_base<'a>(
             runs[i] = (w, flipped, runs[i].2);
         }
     }
+    // Which candidate each run descends from (the pinned probe below is the winner's base).
+    let mut origin: Vec<usize> = (0..count).collect();
     let bound = measured[0].hausdorff * HAUSDORFF_SLACK;
     for c in measured.iter_mut() {
         c.eligible = c.hausdorff <= bound;
     }
     measured[0].eligible = true;
+    let rank = |a: &BaseCandidate, b: &BaseCandidate| {
+        (a.eligible.cmp(&b.eligible))
+            .then(a.goals_met.cmp(&b.goals_met))
+            .then(a.shape_score.total_cmp(&b.shape_score))
+    };
     let mut best = (0..measured.len())
         .filter(|&i| measured[i].eligible)
-        .max_by(|&a, &b| {
-            (measured[a].goals_met.cmp(&measured[b].goals_met))
-                .then(measured[a].shape_score.total_cmp(&measured[b].shape_score))
-                .then(b.cmp(&a))
-        })
+        .max_by(|&a, &b| rank(&measured[a], &measured[b]).then(b.cmp(&a)))
         .unwrap_or(0);
     // A winner that misses the patch-area goal is probed again with S0's vertices pinned
     // where the base put them (its equal-area layout), and the pinned run is kept when it is
@@ -610,12 +927,24 @@ pub fn choose_base<'a>(
             && c.patch_cv < measured[best].patch_cv;
         measured.push(c);
         runs.push((w, base, strategy));
+        origin.push(origin[best]);
         if better {
             best = measured.len() - 1;
         }
     }
     measured[best].chosen = true;
+    // The runner-up: the best-ranked run of another base (eligible first).
+    let runner_up = (0..measured.len())
+        .filter(|&i| origin[i] != origin[best])
+        .max_by(|&a, &b| rank(&measured[a], &measured[b]).then(b.cmp(&a)))
+        .map(|i| OtherBase {
+            base: runs[i].1.clone(),
+            strategy: runs[i].2,
+            pinned: measured[i].pinned,
+            flips: measured[i].flips,
+        });
     let (mut w, base, strategy) = runs.swap_remove(best);
+    drop(runs);
     // The probes ran with the repair on the finest level only. The winner is probed once
     // more with the repair after every level, which goes on if it meets as many goals: the
     // repair moves patch boundaries, and on scorpion it cost the patch-area goal.
@@ -640,6 +969,7 @@ pub fn choose_base<'a>(
         strategy,
         candidates: measured,
         repair_probe,
+        runner_up,
     })
 }
 

@@ -321,9 +321,28 @@ fn base_flag_chooses_the_base_and_the_report_says_so() {
     assert!(c.len() == 2 || c.len() == 3, "{c:?}");
     let chosen: Vec<_> = c.iter().filter(|x| x["chosen"] == true).collect();
     assert_eq!(chosen.len(), 1);
-    assert_eq!(auto["base_strategy"], chosen[0]["strategy"]);
-    assert_eq!(auto["base_faces"], chosen[0]["base_faces"]);
-    assert_eq!(auto["base_pinned"], chosen[0]["pinned"]);
+    // The written base is the chosen one's, or another's when the chosen one missed a
+    // fidelity goal and the other did better (`second_opinions`).
+    let finished = auto["second_opinions"].as_array().unwrap();
+    let written = finished
+        .iter()
+        .find(|f| f["kept"] == true)
+        .unwrap_or(chosen[0]);
+    assert_eq!(auto["base_strategy"], written["strategy"]);
+    assert_eq!(auto["base_faces"], written["base_faces"]);
+    assert_eq!(auto["base_pinned"], written["pinned"]);
+    // --no-second-opinion writes the chosen base's result, whatever it missed.
+    let alone = run("alone", &["--no-second-opinion"]);
+    assert!(
+        alone["second_opinions"].as_array().unwrap().is_empty(),
+        "{alone}"
+    );
+    assert_eq!(alone["base_strategy"], chosen[0]["strategy"]);
+    assert_eq!(alone["base_faces"], chosen[0]["base_faces"]);
+    if let Some(first) = finished.first() {
+        assert_eq!(first["role"], "chosen");
+        assert_eq!(alone["distances"], first["goals"]["distances"]);
+    }
 
     // --shape-sweeps reaches the run: the same base, other positions.
     run("swept", &["--base", "grow", "--shape-sweeps", "3"]);

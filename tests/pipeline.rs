@@ -281,6 +281,9 @@ fn random_shapes_keep_the_invariants() {
         m.positions = positions;
         let r = run(m, 2);
         check_hierarchy(&format!("random shape {case}"), &r);
+        if !r.summary.base_candidates.is_empty() {
+            check_base_choice(&format!("random shape {case}"), &r.summary);
+        }
     }
 }
 
@@ -439,10 +442,7 @@ fn check_base_choice(
         "{name}: chose {:?}, rule says {expected:?}",
         chosen[0]
     );
-    assert_eq!(s.base_strategy, expected.strategy, "{name}");
-    assert_eq!(s.base_faces, expected.base_faces, "{name}");
-    assert_eq!(s.base_pinned, expected.pinned, "{name}");
-    assert_eq!(s.base_flips, expected.flips, "{name}");
+    check_second_opinions(name, s, expected);
     // The winner probed again with the repair after every level, which is kept when it meets
     // as many goals.
     let r = s
@@ -469,6 +469,108 @@ fn check_base_choice(
     expected.clone()
 }
 
+/// What a run reports of its second opinions: none when the chosen base met every fidelity
+/// goal; else the chosen base's result first, then the runner-up (another candidate) and a
+/// sampled base of `LARGER_SAMPLED_FACES` faces (where the sampled candidate was smaller),
+/// each finished only while the best result so far missed a goal; the one kept is the best by
+/// `FinestGoals::better_than` (the first of equals), and the summary is its result.
+fn check_second_opinions(
+    name: &str,
+    s: &shrinkwrap::remesh::Summary,
+    winner: &shrinkwrap::remesh::BaseCandidate,
+) {
+    use shrinkwrap::remesh::{FinestGoals, FinishedRole, LARGER_SAMPLED_FACES};
+    let written = s.goals();
+    let f = &s.second_opinions;
+    let base = |strategy, faces, pinned, flips| {
+        assert_eq!(
+            (s.base_strategy, s.base_faces, s.base_pinned, s.base_flips),
+            (strategy, faces, pinned, flips),
+            "{name}: the written base"
+        );
+        assert_eq!(s.output_faces, faces * 4usize.pow(s.levels), "{name}");
+    };
+    if f.is_empty() {
+        // Every run checked here had a choice, so a runner-up to finish.
+        assert_eq!(
+            written.fidelity_met(),
+            FinestGoals::FIDELITY,
+            "{name}: missed a fidelity goal, and no other base was finished"
+        );
+        base(
+            winner.strategy,
+            winner.base_faces,
+            winner.pinned,
+            winner.flips,
+        );
+        return;
+    }
+    assert!(f.len() >= 2, "{name}: {f:?}");
+    assert_eq!(f[0].role, FinishedRole::Chosen, "{name}");
+    assert_eq!(
+        (f[0].strategy, f[0].base_faces, f[0].pinned, f[0].flips),
+        (
+            winner.strategy,
+            winner.base_faces,
+            winner.pinned,
+            winner.flips
+        ),
+        "{name}"
+    );
+    // The best of the results before each one finished later, first of equals.
+    let best_of = |upto: usize| {
+        (1..upto).fold(0, |b, j| {
+            if f[j].goals.better_than(&f[b].goals) {
+                j
+            } else {
+                b
+            }
+        })
+    };
+    for i in 1..f.len() {
+        assert!(
+            f[best_of(i)].goals.fidelity_met() < FinestGoals::FIDELITY,
+            "{name}: base {i} was finished after a result that met every fidelity goal"
+        );
+        match f[i].role {
+            FinishedRole::RunnerUp => {
+                assert_eq!(i, 1, "{name}: the runner-up comes first");
+                assert!(
+                    s.base_candidates.iter().any(|c| {
+                        !c.chosen && (c.strategy, c.base_faces) == (f[i].strategy, f[i].base_faces)
+                    }),
+                    "{name}: the runner-up {:?} is not another candidate",
+                    f[i]
+                );
+                assert!(
+                    (f[i].strategy, f[i].base_faces) != (winner.strategy, winner.base_faces),
+                    "{name}: the runner-up has the winner's base"
+                );
+            }
+            FinishedRole::LargerSampled => {
+                assert_eq!(i, f.len() - 1, "{name}: the larger sampled base comes last");
+                assert_eq!(f[i].strategy, BaseStrategy::Sample, "{name}");
+                assert_eq!(f[i].base_faces, LARGER_SAMPLED_FACES, "{name}");
+                assert!(
+                    s.base_candidates
+                        .iter()
+                        .all(|c| c.strategy != BaseStrategy::Sample
+                            || c.base_faces < LARGER_SAMPLED_FACES),
+                    "{name}: a sampled candidate was as large"
+                );
+            }
+            FinishedRole::Chosen => panic!("{name}: the chosen base twice"),
+        }
+    }
+    let kept = best_of(f.len());
+    for (i, x) in f.iter().enumerate() {
+        assert_eq!(x.kept, i == kept, "{name}: kept {i} of {f:?}");
+    }
+    let k = &f[kept];
+    assert_eq!(k.goals, written, "{name}: the summary is the kept result's");
+    base(k.strategy, k.base_faces, k.pinned, k.flips);
+}
+
 /// `auto` measures both candidates at the probe level, keeps, within the distance slack of the
 /// grown base, the one that meets more of the fidelity goals and then the best-shaped, and
 /// carries on from the probe: the result is the same hierarchy, bit for bit, as a run with the
@@ -483,16 +585,109 @@ fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
         best.flips, 0,
         "this test compares with a run of the base as built, so it needs a winner without intrinsic flips"
     );
-    let mut opts = Options::default();
-    opts.wrap.levels = 3;
-    opts.wrap.pin_base = best.pinned;
-    opts.wrap.repair_every_level = auto.summary.repair_every_level;
-    opts.base.strategy = best.strategy;
-    if best.strategy == BaseStrategy::Sample {
-        opts.base.target_faces = Some(best.base_faces);
-    }
-    let alone = shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    let alone = run_alone(mesh, 3, best.strategy, best.base_faces, best.pinned, &auto);
     assert_same_levels(&auto, &alone);
+}
+
+/// A result that misses a fidelity goal is weighed against other bases, finished as well:
+/// without them (`Options::skip_second_opinions`) the run writes the chosen base's result,
+/// which the report gives first; when another is kept, the levels are those of a run with
+/// that base alone, bit for bit. At level 2 the three shapes miss a fidelity goal; the flat
+/// ellipsoid and the demo shape keep another base, the twisted one its chosen base, so both
+/// ways are checked.
+#[test]
+fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
+    use glam::{DQuat, DVec3};
+    use shrinkwrap::remesh::{FinestGoals, FinishedRole};
+    let mut twisted = shapes::ellipsoid(DVec3::new(1.0, 0.2, 0.05), 3);
+    for p in &mut twisted.positions {
+        let mut r = DQuat::from_rotation_x(3.0 * p.x) * DVec3::new(0.0, p.y, p.z);
+        r.y += p.x * p.x;
+        *p = DVec3::new(p.x, r.y, r.z);
+    }
+    let mut kept_other = Vec::new();
+    for (name, mesh) in [
+        ("ellipsoid", shapes::ellipsoid(DVec3::new(1.0, 0.5, 0.1), 3)),
+        ("twisted ellipsoid", twisted),
+        ("demo", shapes::demo_shape()),
+    ] {
+        let r = run(mesh.clone(), 2);
+        check_hierarchy(name, &r);
+        check_base_choice(name, &r.summary);
+        let f = &r.summary.second_opinions;
+        assert!(
+            !f.is_empty(),
+            "{name}: meets every fidelity goal at level 2"
+        );
+        let kept = f.iter().find(|x| x.kept).expect("one is kept");
+        eprintln!(
+            "{name}: {:?}",
+            f.iter()
+                .map(|x| (
+                    x.role,
+                    x.base_faces,
+                    x.goals.distances.map(|d| d.hausdorff),
+                    x.kept
+                ))
+                .collect::<Vec<_>>()
+        );
+        kept_other.push(kept.role != FinishedRole::Chosen);
+
+        let mut opts = Options::default();
+        opts.wrap.levels = 2;
+        opts.skip_second_opinions = true;
+        let chosen = shrinkwrap::remesh(mesh.clone(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+        let s = &chosen.summary;
+        assert!(s.second_opinions.is_empty(), "{name}");
+        let goals = s.goals();
+        assert_eq!(goals, f[0].goals, "{name}: the chosen base's result");
+        if kept.role == FinishedRole::Chosen {
+            assert_same_levels(&r, &chosen);
+            continue;
+        }
+        assert_eq!(
+            kept.flips, 0,
+            "{name}: the comparison below needs a base as built"
+        );
+        let alone = run_alone(mesh, 2, kept.strategy, kept.base_faces, kept.pinned, &r);
+        assert_same_levels(&r, &alone);
+        assert!(
+            r.summary
+                .notes
+                .iter()
+                .any(|n| n.contains("more bases were finished") && n.contains("kept")),
+            "{name}: {:?}",
+            r.summary.notes
+        );
+    }
+    assert_eq!(kept_other, [true, false, true], "both ways are exercised");
+    // With one way of building the base there is no runner-up and no larger sampled base.
+    let r = run_with(shapes::demo_shape(), 2, BaseStrategy::Grow, None);
+    let s = &r.summary;
+    let goals = s.goals();
+    assert!(goals.fidelity_met() < FinestGoals::FIDELITY, "{goals:?}");
+    assert!(s.second_opinions.is_empty(), "{:?}", s.second_opinions);
+}
+
+/// A run with one base alone, built by `strategy` (a sampled one with `faces` faces), pinned
+/// or not, with the repair after every level as `like` had it.
+fn run_alone(
+    mesh: TriMesh,
+    levels: u32,
+    strategy: BaseStrategy,
+    faces: usize,
+    pinned: bool,
+    like: &Remeshed,
+) -> Remeshed {
+    let mut opts = Options::default();
+    opts.wrap.levels = levels;
+    opts.wrap.pin_base = pinned;
+    opts.wrap.repair_every_level = like.summary.repair_every_level;
+    opts.base.strategy = strategy;
+    if strategy == BaseStrategy::Sample {
+        opts.base.target_faces = Some(faces);
+    }
+    shrinkwrap::remesh(mesh, &opts, &CpuKernels, &|_, _, _| {}).unwrap()
 }
 
 /// Two runs wrote the same levels, face for face and bit for bit.
