@@ -90,7 +90,12 @@ fn main() {
                 let second = match kept {
                     None => String::new(),
                     Some(f) => {
-                        format!(" ({} finished, {:?} kept)", s.second_opinions.len(), f.role)
+                        format!(
+                            " ({} bases finished, {:?} kept, {:.1} s of second opinions)",
+                            s.second_opinions.len(),
+                            f.role,
+                            s.seconds.second_opinions
+                        )
                     }
                 };
                 println!(
