@@ -10,6 +10,7 @@ use shrinkwrap::error::counted;
 use shrinkwrap::gpu::{self, Backend};
 use shrinkwrap::mesh::io;
 use shrinkwrap::progressive;
+use shrinkwrap::remesh::FinishedRole;
 use shrinkwrap::{Options, Remeshed, TriMesh};
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
@@ -896,6 +897,20 @@ fn print_summary(result: &Remeshed, output: &Path) {
         (_, 0) => "sampled".to_string(),
         (_, n) => format!("sampled, best of {n} candidates"),
     };
+    let built = match s.base_strategy {
+        BaseStrategy::Grow => "grown",
+        _ => "sampled",
+    };
+    match s.second_opinions.iter().find(|f| f.kept).map(|f| f.role) {
+        Some(FinishedRole::RunnerUp) => {
+            how = format!(
+                "{built}, runner-up of {} candidates, kept on second opinion",
+                s.base_candidates.len()
+            )
+        }
+        Some(FinishedRole::LargerSampled) => how = format!("{built}, kept on second opinion"),
+        _ => {}
+    }
     if s.base_flips > 0 {
         how += &format!(", {}", counted(s.base_flips, "intrinsic flip"));
     }

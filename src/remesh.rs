@@ -202,7 +202,7 @@ impl FinestGoals {
     fn misses_or_none(&self) -> String {
         match self.misses() {
             m if m.is_empty() => format!(
-                "Hausdorff {:.2}%, every fidelity goal met",
+                "meets every fidelity goal (Hausdorff {:.2}%)",
                 self.hausdorff() * 100.0
             ),
             m => format!("misses {m}"),
@@ -228,7 +228,7 @@ impl FinishedRole {
         match self {
             FinishedRole::Chosen => "the chosen base",
             FinishedRole::RunnerUp => "the runner-up base",
-            FinishedRole::LargerSampled => "a larger sampled base",
+            FinishedRole::LargerSampled => "a larger base",
         }
     }
 }
@@ -251,21 +251,22 @@ pub struct FinishedBase {
 /// which was kept.
 fn describe_second_opinions(finished: &[FinishedBase]) -> String {
     let one = |f: &FinishedBase| {
+        let built = match f.strategy {
+            BaseStrategy::Grow => "grown",
+            _ => "sampled",
+        };
         format!(
-            "{} ({}, {} faces): {}{}",
+            "{} ({} faces, {built}) {}{}",
             f.role.describe(),
-            f.strategy.name(),
             f.base_faces,
             f.goals.misses_or_none(),
-            if f.kept { ", kept" } else { "" }
+            if f.kept { " — kept" } else { "" }
         )
     };
-    let rest: Vec<String> = finished[1..].iter().map(one).collect();
+    let all: Vec<String> = finished.iter().map(one).collect();
     format!(
-        "{} missed a fidelity goal, so more bases were finished; {}; {}",
-        finished[0].role.describe(),
-        one(&finished[0]),
-        rest.join("; ")
+        "second opinions, since the chosen base missed a fidelity goal: {}",
+        all.join("; ")
     )
 }
 

@@ -655,7 +655,7 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
             r.summary
                 .notes
                 .iter()
-                .any(|n| n.contains("more bases were finished") && n.contains("kept")),
+                .any(|n| n.contains("second opinions") && n.contains("kept")),
             "{name}: {:?}",
             r.summary.notes
         );
