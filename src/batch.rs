@@ -48,6 +48,8 @@ pub struct BatchOptions {
     pub canonical_order: bool,
     /// Passed on as `--no-snap`. Default false.
     pub no_snap: bool,
+    /// Passed on as `--no-second-opinion`. Default false.
+    pub no_second_opinion: bool,
     /// Memory all the meshes converted at once may use together, bytes; each child gets an
     /// equal share as its `--memory-limit`, so that `jobs` large meshes are not killed for
     /// memory together. Default `None`: what the system has available when the batch starts
@@ -66,6 +68,7 @@ impl Default for BatchOptions {
             timeout: None,
             canonical_order: false,
             no_snap: false,
+            no_second_opinion: false,
             memory_limit: None,
         }
     }
@@ -380,6 +383,9 @@ struct Marker {
     /// Missing in markers written before `--no-snap` existed (the snap was on).
     #[serde(default)]
     no_snap: bool,
+    /// Missing in markers written before `--no-second-opinion` existed (there were none).
+    #[serde(default)]
+    no_second_opinion: bool,
     row: Row,
 }
 
@@ -400,14 +406,21 @@ impl Job<'_> {
                 .and_then(|b| serde_json::from_slice::<Marker>(&b).ok());
             return match marker {
                 Some(m)
-                    if (m.levels, m.base_faces, m.base, m.canonical_order, m.no_snap)
-                        == (
-                            self.opts.levels,
-                            self.opts.base_faces,
-                            self.opts.base,
-                            self.opts.canonical_order,
-                            self.opts.no_snap,
-                        ) =>
+                    if (
+                        m.levels,
+                        m.base_faces,
+                        m.base,
+                        m.canonical_order,
+                        m.no_snap,
+                        m.no_second_opinion,
+                    ) == (
+                        self.opts.levels,
+                        self.opts.base_faces,
+                        self.opts.base,
+                        self.opts.canonical_order,
+                        self.opts.no_snap,
+                        self.opts.no_second_opinion,
+                    ) =>
                 {
                     Row {
                         status: "skipped".into(),
@@ -418,7 +431,7 @@ impl Job<'_> {
                 Some(m) => fail(
                     "output_exists",
                     format!(
-                        "{} was converted with --levels {}{} --base {}{}{}; remove it (or choose another OUT_DIR) to convert it with these options",
+                        "{} was converted with --levels {}{} --base {}{}{}{}; remove it (or choose another OUT_DIR) to convert it with these options",
                         target.display(),
                         m.levels,
                         m.base_faces
@@ -429,7 +442,12 @@ impl Job<'_> {
                         } else {
                             ""
                         },
-                        if m.no_snap { " --no-snap" } else { "" }
+                        if m.no_snap { " --no-snap" } else { "" },
+                        if m.no_second_opinion {
+                            " --no-second-opinion"
+                        } else {
+                            ""
+                        }
                     ),
                 ),
                 None => fail(
@@ -468,6 +486,7 @@ impl Job<'_> {
                 base: self.opts.base,
                 canonical_order: self.opts.canonical_order,
                 no_snap: self.opts.no_snap,
+                no_second_opinion: self.opts.no_second_opinion,
                 row,
             };
             let bytes = serde_json::to_vec_pretty(&marker).expect("a marker serializes");
@@ -532,6 +551,9 @@ impl Job<'_> {
         }
         if self.opts.no_snap {
             cmd.arg("--no-snap");
+        }
+        if self.opts.no_second_opinion {
+            cmd.arg("--no-second-opinion");
         }
         if let Some(m) = self.memory {
             cmd.arg("--memory-limit")

@@ -75,6 +75,10 @@ enum Command {
         /// Pass `--no-snap` on: no mesh has its finest level snapped onto corners and tips.
         #[arg(long)]
         no_snap: bool,
+        /// Pass `--no-second-opinion` on: each mesh's result is its chosen base's, whatever
+        /// it misses (a conversion's time is then more predictable).
+        #[arg(long)]
+        no_second_opinion: bool,
         /// Memory the meshes converted at once may use together, in GiB [default: what the
         /// system has available]; each gets an equal share as its `--memory-limit`.
         #[arg(long, value_name = "GIB")]
@@ -345,6 +349,7 @@ fn run(cli: Cli) -> Result<()> {
             timeout_per_mesh,
             canonical_order,
             no_snap,
+            no_second_opinion,
             memory_limit,
             quiet,
         } => {
@@ -354,6 +359,7 @@ fn run(cli: Cli) -> Result<()> {
                 base: base.into(),
                 canonical_order,
                 no_snap,
+                no_second_opinion,
                 memory_limit: gib_limit(memory_limit)?,
                 ..Default::default()
             };

@@ -432,6 +432,36 @@ fn no_snap_is_passed_on_to_each_mesh() {
     }
 }
 
+/// `--no-second-opinion` reaches every child: a flat ellipsoid that misses a fidelity goal
+/// at level 2 gets second opinions by default and none with it; the batch's marker records
+/// the setting, so a rerun with the other one does not take the finished mesh as done.
+#[test]
+fn no_second_opinion_is_passed_on_to_each_mesh() {
+    let tmp = tempfile::tempdir().unwrap();
+    let input = tmp.path().join("in");
+    std::fs::create_dir_all(&input).unwrap();
+    let flat = shrinkwrap::shapes::ellipsoid(glam::DVec3::new(1.0, 0.5, 0.1), 3);
+    shrinkwrap::mesh::io::write_mesh(&input.join("flat.obj"), &flat).unwrap();
+    for (out, extra, finished) in [
+        ("on", &[][..], true),
+        ("off", &["--no-second-opinion"][..], false),
+    ] {
+        let out = tmp.path().join(out);
+        let o = run_batch(&input, &out, extra);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let report: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("flat.obj/report.json")).unwrap(),
+        )
+        .unwrap();
+        let opinions = report["summary"]["second_opinions"].as_array().unwrap();
+        assert_eq!(!opinions.is_empty(), finished, "{extra:?}: {opinions:?}");
+    }
+    let o = run_batch(&input, &tmp.path().join("on"), &["--no-second-opinion"]);
+    assert_eq!(o.status.code(), Some(1));
+    let row = &rows_by_path(&tmp.path().join("on/summary.csv"))["flat.obj"];
+    assert_eq!(row.status, "output_exists", "{row:?}");
+}
+
 /// The batch's `--memory-limit` is shared among the meshes converted at once: each child
 /// gets its share, and a mesh that does not fit in it fails as `too_large` while the batch
 /// goes on.
