@@ -462,7 +462,18 @@ pub fn remesh(
                 pin_base: other.pinned,
                 ..opts.wrap.clone()
             };
-            let mut w = Wrapping::new(kernels, &surfaces, &other.base, &wrap_opts)?;
+            // The result in hand stands whatever happens to a second opinion.
+            let mut w = match Wrapping::new(kernels, &surfaces, &other.base, &wrap_opts) {
+                Ok(w) => w,
+                Err(e) => {
+                    notes.push(format!(
+                        "{} ({} faces) was not finished: {e}",
+                        role.describe(),
+                        other.base.faces.len()
+                    ));
+                    continue;
+                }
+            };
             let stage = format!("shrink wrap ({})", role.describe());
             w.advance_to(wrap_opts.levels, &|_, done, total| {
                 progress(&stage, done, total)
