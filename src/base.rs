@@ -71,6 +71,16 @@ impl BaseStrategy {
             BaseStrategy::Auto => "auto",
         }
     }
+
+    /// How a base built this way is named in messages: "grown" or "sampled" (`Auto` is a
+    /// choice between the two, never how a base was built).
+    pub fn built(self) -> &'static str {
+        match self {
+            BaseStrategy::Grow => "grown",
+            BaseStrategy::Sample => "sampled",
+            BaseStrategy::Auto => "grown or sampled",
+        }
+    }
 }
 
 /// Face count of a sampled base when no target is given (38 vertices; the paper reports

@@ -897,26 +897,16 @@ fn print_summary(result: &Remeshed, output: &Path) {
     for n in &s.notes {
         eprintln!("note: {n}");
     }
-    let mut how = match (s.base_strategy, s.base_candidates.len()) {
-        (BaseStrategy::Grow, 0) => "grown".to_string(),
-        (BaseStrategy::Grow, n) => format!("grown, best of {n} candidates"),
-        (_, 0) => "sampled".to_string(),
-        (_, n) => format!("sampled, best of {n} candidates"),
-    };
-    let built = match s.base_strategy {
-        BaseStrategy::Grow => "grown",
-        _ => "sampled",
-    };
-    match s.second_opinions.iter().find(|f| f.kept).map(|f| f.role) {
-        Some(FinishedRole::RunnerUp) => {
-            how = format!(
-                "{built}, runner-up of {} candidates, kept on second opinion",
-                s.base_candidates.len()
-            )
+    let built = s.base_strategy.built();
+    let kept = s.second_opinions.iter().find(|f| f.kept).map(|f| f.role);
+    let mut how = match (kept, s.base_candidates.len()) {
+        (Some(FinishedRole::RunnerUp), n) => {
+            format!("{built}, runner-up of {n} candidates, kept on second opinion")
         }
-        Some(FinishedRole::LargerSampled) => how = format!("{built}, kept on second opinion"),
-        _ => {}
-    }
+        (Some(FinishedRole::LargerSampled), _) => format!("{built}, kept on second opinion"),
+        (_, 0) => built.to_string(),
+        (_, n) => format!("{built}, best of {n} candidates"),
+    };
     if s.base_flips > 0 {
         how += &format!(", {}", counted(s.base_flips, "intrinsic flip"));
     }

@@ -251,14 +251,11 @@ pub struct FinishedBase {
 /// which was kept.
 fn describe_second_opinions(finished: &[FinishedBase]) -> String {
     let one = |f: &FinishedBase| {
-        let built = match f.strategy {
-            BaseStrategy::Grow => "grown",
-            _ => "sampled",
-        };
         format!(
-            "{} ({} faces, {built}) {}{}",
+            "{} ({} faces, {}) {}{}",
             f.role.describe(),
             f.base_faces,
+            f.strategy.built(),
             f.goals.misses_or_none(),
             if f.kept { " — kept" } else { "" }
         )
@@ -360,7 +357,7 @@ pub fn remesh(
         strategy: mut base_strategy,
         candidates: base_candidates,
         repair_probe,
-        runner_up,
+        mut runner_up,
     } = choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
     timings.base_choice = t.elapsed().as_secs_f64();
     crate::memory::check(
@@ -420,7 +417,6 @@ pub fn remesh(
             .filter(|c| c.strategy == BaseStrategy::Sample)
             .map(|c| c.base_faces)
             .max();
-        let mut runner_up = runner_up;
         for role in [FinishedRole::RunnerUp, FinishedRole::LargerSampled] {
             if goals.fidelity_met() == FinestGoals::FIDELITY {
                 break;
@@ -478,6 +474,7 @@ pub fn remesh(
             w.advance_to(wrap_opts.levels, &|_, done, total| {
                 progress(&stage, done, total)
             });
+            let (pinned, every_level) = (w.opts.pin_base, w.opts.repair_every_level);
             let other_hierarchy = w.finish();
             progress("metrics", 0, 1);
             let other_goals = measure(&other_hierarchy, other.base.faces.len());
@@ -486,7 +483,7 @@ pub fn remesh(
                 role,
                 strategy: other.strategy,
                 base_faces: other.base.faces.len(),
-                pinned: other.pinned,
+                pinned,
                 flips: other.flips,
                 goals: other_goals,
                 kept,
@@ -500,9 +497,9 @@ pub fn remesh(
                 hierarchy = other_hierarchy;
                 base = other.base;
                 base_strategy = other.strategy;
-                base_pinned = other.pinned;
+                base_pinned = pinned;
                 base_flips = other.flips;
-                repair_every_level = wrap_opts.repair_every_level;
+                repair_every_level = every_level;
                 goals = other_goals;
             }
         }

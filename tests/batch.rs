@@ -69,6 +69,14 @@ fn rows_by_path(csv: &Path) -> BTreeMap<String, Row> {
         .collect()
 }
 
+/// `dir/in`, holding `mesh` as `name`: an input folder of one mesh.
+fn one_mesh_folder(dir: &Path, name: &str, mesh: &shrinkwrap::TriMesh) -> std::path::PathBuf {
+    let input = dir.join("in");
+    std::fs::create_dir_all(&input).unwrap();
+    shrinkwrap::mesh::io::write_mesh(&input.join(name), mesh).unwrap();
+    input
+}
+
 /// `batch IN OUT --jobs 2 --quiet` with `--levels 2` unless `extra` names the levels.
 fn run_batch(input: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     let mut cmd = shrinkwrap();
@@ -414,9 +422,7 @@ fn batch_over_the_real_meshes_and_bad() {
 #[test]
 fn no_snap_is_passed_on_to_each_mesh() {
     let tmp = tempfile::tempdir().unwrap();
-    let input = tmp.path().join("in");
-    std::fs::create_dir_all(&input).unwrap();
-    shrinkwrap::mesh::io::write_mesh(&input.join("cube.obj"), &common::cube()).unwrap();
+    let input = one_mesh_folder(tmp.path(), "cube.obj", &common::cube());
     for (out, extra, snap) in [("on", &[][..], true), ("off", &["--no-snap"][..], false)] {
         let out = tmp.path().join(out);
         let o = run_batch(&input, &out, &[&["--levels", "3"][..], extra].concat());
@@ -438,10 +444,8 @@ fn no_snap_is_passed_on_to_each_mesh() {
 #[test]
 fn no_second_opinion_is_passed_on_to_each_mesh() {
     let tmp = tempfile::tempdir().unwrap();
-    let input = tmp.path().join("in");
-    std::fs::create_dir_all(&input).unwrap();
     let flat = shrinkwrap::shapes::ellipsoid(glam::DVec3::new(1.0, 0.5, 0.1), 3);
-    shrinkwrap::mesh::io::write_mesh(&input.join("flat.obj"), &flat).unwrap();
+    let input = one_mesh_folder(tmp.path(), "flat.obj", &flat);
     for (out, extra, finished) in [
         ("on", &[][..], true),
         ("off", &["--no-second-opinion"][..], false),
@@ -468,9 +472,7 @@ fn no_second_opinion_is_passed_on_to_each_mesh() {
 #[test]
 fn memory_limit_is_shared_among_the_children() {
     let tmp = tempfile::tempdir().unwrap();
-    let input = tmp.path().join("in");
-    std::fs::create_dir_all(&input).unwrap();
-    shrinkwrap::mesh::io::write_mesh(&input.join("cube.obj"), &common::cube()).unwrap();
+    let input = one_mesh_folder(tmp.path(), "cube.obj", &common::cube());
     let out = tmp.path().join("out");
     let o = run_batch(&input, &out, &["--levels", "8", "--memory-limit", "0.002"]);
     assert_eq!(o.status.code(), Some(1));
