@@ -8,6 +8,10 @@
 // Vertices of M (same faces as M').
 @group(0) @binding(7) var<storage, read> surface: array<vec4<f32>>;
 
+// Smallest barycentric weight at which a query inside its hinted face is answered without the
+// traversal (HINT_MARGIN in the CPU reference): the faces of M' do not overlap.
+const HINT_MARGIN: f32 = 1e-3;
+
 var<private> ray_dir: vec3<f32>;
 var<private> best_face: u32;
 var<private> best_score: f32;
@@ -43,12 +47,23 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         return;
     }
     let q = queries[i].xyz;
+    // w = face + 1 hints the face of M' expected to hold q (0: no hint).
+    let hint = queries[i].w;
     ray_dir = q;
     best_face = NO_FACE;
     best_score = bitcast<f32>(0xff800000u); // -inf
     best_u = 0.0;
     best_v = 0.0;
-    for_each_leaf_on_ray(vec3<f32>(0.0), q, 0.0, 4.0);
+    if (hint >= 1.0 && u32(hint) - 1u < arrayLength(&mesh_faces)) {
+        visit(u32(hint) - 1u);
+    }
+    if (best_score < HINT_MARGIN) {
+        best_face = NO_FACE;
+        best_score = bitcast<f32>(0xff800000u); // -inf
+        best_u = 0.0;
+        best_v = 0.0;
+        for_each_leaf_on_ray(vec3<f32>(0.0), q, 0.0, 4.0);
+    }
     if (best_face == NO_FACE) {
         out[i] = SurfacePoint(vec3<f32>(0.0), NO_FACE, vec2<f32>(0.0), 0.0, 0u);
         return;

@@ -37,6 +37,7 @@ use crate::base::BaseMesh;
 use crate::kernels::{
     Kernels, MeshBvh, ProjectRay, RelaxParams, SurfacePoint, Vec4,
     relax::{MODE_SPHERE, MODE_SURFACE},
+    sphere_eval::hinted,
     walk,
 };
 use crate::mesh::Topology;
@@ -677,7 +678,10 @@ fn place_midpoints(
 ) -> (Vec<(SurfacePoint, Option<SurfacePoint>)>, f64, usize) {
     let queries: Vec<Vec4> = edges
         .par_iter()
-        .map(|&[a, b]| v4((v3(level.pre[a as usize]) + v3(level.pre[b as usize])).normalize()))
+        .map(|&[a, b]| {
+            let q = (v3(level.pre[a as usize]) + v3(level.pre[b as usize])).normalize();
+            hinted(q, level.points[a as usize].face)
+        })
         .collect();
     let by_f = kernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface);
     let normals: Vec<Vec3> = level
@@ -788,7 +792,11 @@ fn sphere_step(
         &[],
         &mut moved,
     );
-    let mut evaluated = kernels.sphere_eval(&moved, &surfaces.sphere_bvh, &surfaces.surface);
+    // Each moved pre-image is looked for first in the face of M' its vertex is in.
+    let queries: Vec<Vec4> = (moved.par_iter().zip(&level.points))
+        .map(|(&m, p)| hinted(v3(m), p.face))
+        .collect();
+    let mut evaluated = kernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface);
     for f in flipped_on_sphere(level, &moved) {
         for &v in &level.faces[f] {
             evaluated[v as usize].hit = 0;
@@ -1311,35 +1319,63 @@ fn local_folds(
     fan: &[[u32; 2]],
     points: &[SurfacePoint],
 ) -> usize {
-    let at = |j: u32| {
-        if j as usize == v {
-            p
-        } else {
-            pos(&points[j as usize])
-        }
-    };
-    let normal = |a: u32, b: u32, c: u32| (at(b) - at(a)).cross(at(c) - at(a)).normalize_or_zero();
-    let slots = |j: u32| {
-        &fan[topo.ring_offsets[j as usize] as usize..topo.ring_offsets[j as usize + 1] as usize]
-    };
-    let own = slots(v as u32);
-    let mut folds = 0;
-    for &[x, y] in own {
-        let nf = normal(v as u32, x, y);
-        // Across v–y: the fan face (v, y, z).
-        if let Some(&[_, z]) = own.iter().find(|f| f[0] == y)
-            && nf.dot(normal(v as u32, y, z)) < -0.5
-        {
-            folds += 1;
-        }
-        // Across x–y: the face (y, x, w), which is (x, w, y) in x's fan.
-        if let Some(&[w, _]) = slots(x).iter().find(|f| f[1] == y && f[0] as usize != v)
-            && nf.dot(normal(y, x, w)) < -0.5
-        {
-            folds += 1;
-        }
+    FoldCheck::new(v, topo, fan, points).count(p, points)
+}
+
+/// [`local_folds`] of one vertex at many trial positions: what does not move with the vertex
+/// is found once. Fan slot `i` is the face (v, x, y) of `fan[i] = [x, y]`; across its edge
+/// v–y lies the slot `next[i]` (the fan face (v, y, z)), and across x–y the face (y, x, w) of
+/// x's fan, whose normal `far[i]` does not involve v.
+struct FoldCheck<'a> {
+    own: &'a [[u32; 2]],
+    next: Vec<Option<usize>>,
+    far: Vec<Option<Vec3>>,
+}
+
+impl<'a> FoldCheck<'a> {
+    fn new(v: usize, topo: &Topology, fan: &'a [[u32; 2]], points: &[SurfacePoint]) -> Self {
+        let slots = |j: u32| {
+            &fan[topo.ring_offsets[j as usize] as usize..topo.ring_offsets[j as usize + 1] as usize]
+        };
+        let own = slots(v as u32);
+        let at = |j: u32| pos(&points[j as usize]);
+        let next = own
+            .iter()
+            .map(|&[_, y]| own.iter().position(|f| f[0] == y))
+            .collect();
+        // The face (y, x, w) is (x, w, y) in x's fan.
+        let far = own
+            .iter()
+            .map(|&[x, y]| {
+                slots(x)
+                    .iter()
+                    .find(|f| f[1] == y && f[0] as usize != v)
+                    .map(|&[w, _]| (at(x) - at(y)).cross(at(w) - at(y)).normalize_or_zero())
+            })
+            .collect();
+        FoldCheck { own, next, far }
     }
-    folds
+
+    /// The folded edges with the vertex at `p`.
+    fn count(&self, p: Vec3, points: &[SurfacePoint]) -> usize {
+        let at = |j: u32| pos(&points[j as usize]);
+        let normal = |[x, y]: [u32; 2]| (at(x) - p).cross(at(y) - p).normalize_or_zero();
+        let mut folds = 0;
+        for (i, &slot) in self.own.iter().enumerate() {
+            let nf = normal(slot);
+            if let Some(j) = self.next[i]
+                && nf.dot(normal(self.own[j])) < -0.5
+            {
+                folds += 1;
+            }
+            if let Some(nw) = self.far[i]
+                && nf.dot(nw) < -0.5
+            {
+                folds += 1;
+            }
+        }
+        folds
+    }
 }
 
 /// Longest edge from a vertex at `p` to its ring.
@@ -1523,12 +1559,14 @@ fn optimize_sphere(
                     };
                     let h = step[v];
                     let turn = sweep as f32 * 0.5;
+                    // The candidates lie near the vertex: its face of M' is the hint.
+                    let face = level.points[v].face;
                     (0..DIRS)
                         .map(move |k| {
                             let a = turn + k as f32 * std::f32::consts::TAU / DIRS as f32;
-                            v4((s + (e1 * a.cos() + e2 * a.sin()) * h).normalize())
+                            hinted((s + (e1 * a.cos() + e2 * a.sin()) * h).normalize(), face)
                         })
-                        .chain(std::iter::once(v4(umbrella)))
+                        .chain(std::iter::once(hinted(umbrella, face)))
                 })
                 .collect();
             let evals = kernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface);
@@ -1560,7 +1598,8 @@ fn optimize_sphere(
                         |p: Vec3| tether * ((p - start[v]).length() / target.max(1e-30)).powi(2);
                     let e0 = vertex_energy(pos(here), n, &fan[lo..hi], ring, points, target)
                         + tie(pos(here));
-                    let folds0 = local_folds(v, pos(here), topo, fan, points);
+                    let check = FoldCheck::new(v, topo, fan, points);
+                    let folds0 = check.count(pos(here), points);
                     let longest0 = (e0 >= TANGLE).then(|| longest_edge(pos(here), ring, points));
                     // A candidate is taken if it lowers the energy without adding a folded
                     // edge, or (on the finest level) if it removes one without turning a face
@@ -1575,10 +1614,16 @@ fn optimize_sphere(
                             }
                             let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target)
                                 + tie(pos(c));
-                            let f = local_folds(v, pos(c), topo, fan, points);
+                            // Folds are counted only where the candidate could be taken.
+                            let lower = e < e0 * (1.0 - 1e-4);
+                            let may_unfold = fix_folds && folds0 > 0;
+                            if !(lower || may_unfold) {
+                                return None;
+                            }
+                            let f = check.count(pos(c), points);
                             let stretches =
                                 longest0.is_some_and(|l| longest_edge(pos(c), ring, points) > l);
-                            let improves = e < e0 * (1.0 - 1e-4) && f <= folds0 && !stretches;
+                            let improves = lower && f <= folds0 && !stretches;
                             let unfolds = fix_folds && f < folds0 && (e < TANGLE || e < e0);
                             (improves || unfolds).then_some((f, e, k))
                         })
@@ -1611,7 +1656,7 @@ fn optimize_sphere(
                 let v = v as usize;
                 match &decisions[i] {
                     Some((k, reassigned)) => {
-                        level.pre[v] = queries[i * (DIRS + 1) + k];
+                        level.pre[v] = v4(v3(queries[i * (DIRS + 1) + k]));
                         level.points[v] = evals[i * (DIRS + 1) + k];
                         if !normals.is_empty() {
                             normals[v] = v4(surfaces.normal_at(&level.points[v]));

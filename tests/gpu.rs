@@ -264,6 +264,24 @@ fn sphere_eval_case(
     let mut q: Vec<Vec4> = (0..n).map(|_| to4(rng.unit())).collect();
     // And exactly the vertices of M' (ties between faces on edges and corners).
     q.extend(sphere_pts.iter().take(n / 4).map(|&p| to4(p)));
+    // And all of them again with a hint (`sphere_eval::hinted`): the face the CPU found for
+    // every other one, a wrong face for the rest.
+    let found = kernels::sphere_eval(&q, &surfaces.sphere_bvh, &surfaces.surface);
+    let faces = m.faces.len() as u32;
+    let hinted: Vec<Vec4> = q
+        .iter()
+        .zip(&found)
+        .enumerate()
+        .map(|(i, (p, r))| {
+            let face = if i % 2 == 0 {
+                r.face
+            } else {
+                (r.face + i as u32) % faces
+            };
+            kernels::sphere_eval::hinted(glam::Vec3::new(p[0], p[1], p[2]), face)
+        })
+        .collect();
+    q.extend(hinted);
     (surfaces, q)
 }
 

@@ -54,6 +54,65 @@ fn sphere_eval_finds_the_containing_face() {
     }
 }
 
+/// A query's hint (`sphere_eval::hinted`) saves the traversal where it is right and changes
+/// no answer: right, neighbouring, far, out-of-range and absent hints give the same bits, on
+/// an icosphere and on the parameterization of a shape that is not star-shaped (M' there has
+/// tiny, distorted faces), for random points and for the vertices of M' (ties on edges).
+#[test]
+fn a_hint_changes_no_answer_of_sphere_eval() {
+    use kernels::sphere_eval::hinted;
+    let demo = shapes::demo_shape();
+    let map = shrinkwrap::sphere::parameterize(&demo).unwrap();
+    let ico = shapes::icosphere(4);
+    for (what, m, sphere) in [
+        ("icosphere", &ico, ico.positions.clone()),
+        ("demo shape", &demo, map.points.clone()),
+    ] {
+        let bvh = MeshBvh::new(sphere.iter().map(|&p| to4(p)).collect(), &m.faces);
+        let surface: Vec<Vec4> = m.positions.iter().map(|&p| to4(p)).collect();
+        let mut rng = Rng(11);
+        let mut queries: Vec<Vec4> = (0..4000).map(|_| to4(rng.unit())).collect();
+        queries.extend(sphere.iter().take(500).map(|&p| to4(p)));
+        let plain = kernels::sphere_eval(&queries, &bvh, &surface);
+        assert!(
+            plain.iter().all(|r| r.hit == 1),
+            "{what}: every query finds a face"
+        );
+        let faces = m.faces.len() as u32;
+        // The face across each face's first edge.
+        let by_edge: std::collections::HashMap<[u32; 2], u32> = (0..faces)
+            .flat_map(|f| {
+                let t = m.faces[f as usize];
+                [([t[0], t[1]], f), ([t[1], t[2]], f), ([t[2], t[0]], f)]
+            })
+            .collect();
+        let neighbour: Vec<u32> = m.faces.iter().map(|t| by_edge[&[t[1], t[0]]]).collect();
+        for (k, hint) in ["right", "neighbouring", "far", "out of range", "absent"]
+            .iter()
+            .enumerate()
+        {
+            let hinted_queries: Vec<Vec4> = queries
+                .iter()
+                .zip(&plain)
+                .map(|(q, r)| {
+                    let face = match k {
+                        0 => r.face,
+                        1 => neighbour[r.face as usize],
+                        2 => (r.face + faces / 2) % faces,
+                        3 => faces + 3,
+                        _ => NO_FACE,
+                    };
+                    hinted(Vec3::new(q[0], q[1], q[2]), face)
+                })
+                .collect();
+            let out = kernels::sphere_eval(&hinted_queries, &bvh, &surface);
+            for (i, (a, b)) in plain.iter().zip(&out).enumerate() {
+                assert_eq!(a, b, "{what}, {hint} hint, query {i}");
+            }
+        }
+    }
+}
+
 #[test]
 fn project_matches_brute_force_nearest_front_hit() {
     let mesh: TriMesh = shapes::ellipsoid(DVec3::new(2.0, 1.0, 0.7), 3);

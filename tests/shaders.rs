@@ -128,6 +128,10 @@ fn wgsl_constants_are_the_rust_constants() {
             wgsl_f32(&project, "EDGE_EPS"),
             shrinkwrap::kernels::project::EDGE_EPS,
         ),
+        (
+            wgsl_f32(&sphere, "HINT_MARGIN"),
+            shrinkwrap::kernels::sphere_eval::HINT_MARGIN,
+        ),
     ];
     for (wgsl, rust) in cases {
         assert_eq!(

@@ -10,7 +10,8 @@
 //! rewrites `a + (b ± c)`), so that on lavapipe both give the same bits (`tests/gpu.rs`).
 //!
 //! - [`relax()`]: density-weighted umbrella relaxation, paper eq. (1), Jacobi style;
-//! - [`sphere_eval()`]: F(q') for points q' on the sphere, by a ray from the centre into M';
+//! - [`sphere_eval()`]: F(q') for points q' on the sphere, by a ray from the centre into M'
+//!   (a face named in the query is tried first);
 //! - [`project()`]: the projection operator P, nearest hit on M along the normal line;
 //! - [`walk`]: move a point along M by a tangent displacement, face to face;
 //! - [`bvh`]: the BVH layout both ray kernels traverse (an obvhs `Bvh2`, uploaded as is).

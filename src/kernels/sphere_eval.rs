@@ -6,6 +6,10 @@
 //! same triangle of M, give F(q'). Near edges, rounding may leave q' slightly outside every
 //! candidate; the kernel keeps the candidate whose smallest barycentric weight is largest (the
 //! "containment score"), and clamps the weights onto the triangle, so every result lies on M.
+//!
+//! A query may name the face where it is expected ([`hinted`]: most queries are a vertex's
+//! pre-image moved a little). When that face holds it well inside, the ray meets no other face
+//! and the traversal is skipped; the answer is the same bits either way.
 
 use super::{MeshBvh, NO_FACE, SurfacePoint, Vec4, bvh::for_each_leaf_on_ray, v3};
 use glam::Vec3;
@@ -44,8 +48,62 @@ pub fn interpolate(verts: &[Vec4], face: [u32; 4], u: f32, v: f32) -> ([f32; 3],
     ([p.x, p.y, p.z], [u, v])
 }
 
+/// Smallest barycentric weight at which a query inside its hinted face is answered without the
+/// BVH. The faces of M' do not overlap (no flips), so no other face holds a point this far
+/// inside one: the answer is the one the traversal gives.
+pub const HINT_MARGIN: f32 = 1e-3;
+
+/// The `w` of a query that hints face `face` of M' (where the answer is expected: the face a
+/// point held before it moved). A query with `w = 0` has no hint.
+#[inline]
+pub fn hinted(q: glam::Vec3, face: u32) -> Vec4 {
+    [
+        q.x,
+        q.y,
+        q.z,
+        if face == NO_FACE {
+            0.0
+        } else {
+            face as f32 + 1.0
+        },
+    ]
+}
+
+/// The face of M' that holds a query best so far: the largest smallest barycentric weight
+/// (the "containment score"), the lower index among equals.
+struct Best {
+    face: u32,
+    score: f32,
+    u: f32,
+    v: f32,
+}
+
+impl Best {
+    const NONE: Best = Best {
+        face: NO_FACE,
+        score: f32::NEG_INFINITY,
+        u: 0.0,
+        v: 0.0,
+    };
+
+    #[inline]
+    fn visit(&mut self, sphere: &MeshBvh, q: Vec3, face: u32) {
+        let [a, b, c] = sphere.triangle(face);
+        let (t, u, v, det) = intersect_triangle(Vec3::ZERO, q, a, b, c);
+        // det = -d·n: the ray leaves the centre and meets M' from inside (outward normal).
+        if det < 0.0 && t > 0.0 {
+            let score = u.min(v).min(1.0 - u - v);
+            if score > self.score || (score == self.score && face < self.face) {
+                *self = Best { face, score, u, v };
+            }
+        }
+    }
+}
+
 /// One invocation of `sphere_eval`: query `id` against the BVH of M' (`sphere`), evaluated on
-/// the vertices of M (`surface`, same faces).
+/// the vertices of M (`surface`, same faces). A query whose `w` hints a face ([`hinted`]) that
+/// holds it by at least [`HINT_MARGIN`] skips the traversal; any other query, or a wrong hint,
+/// takes the full traversal.
 #[inline]
 pub fn sphere_eval_invocation(
     id: usize,
@@ -54,25 +112,23 @@ pub fn sphere_eval_invocation(
     surface: &[Vec4],
 ) -> SurfacePoint {
     let q = v3(queries[id]);
-    let origin = Vec3::ZERO;
-    let mut best_face = NO_FACE;
-    let mut best_score = f32::NEG_INFINITY;
-    let mut best_u = 0.0f32;
-    let mut best_v = 0.0f32;
-    for_each_leaf_on_ray(sphere, origin, q, 0.0, 4.0, |face| {
-        let [a, b, c] = sphere.triangle(face);
-        let (t, u, v, det) = intersect_triangle(origin, q, a, b, c);
-        // det = -d·n: the ray leaves the centre and meets M' from inside (outward normal).
-        if det < 0.0 && t > 0.0 {
-            let score = u.min(v).min(1.0 - u - v);
-            if score > best_score || (score == best_score && face < best_face) {
-                best_score = score;
-                best_face = face;
-                best_u = u;
-                best_v = v;
-            }
-        }
-    });
+    let hint = queries[id][3];
+    let mut best = Best::NONE;
+    if hint >= 1.0 && hint as u32 - 1 < sphere.faces.len() as u32 {
+        best.visit(sphere, q, hint as u32 - 1);
+    }
+    if best.score < HINT_MARGIN {
+        best = Best::NONE;
+        for_each_leaf_on_ray(sphere, Vec3::ZERO, q, 0.0, 4.0, |face| {
+            best.visit(sphere, q, face)
+        });
+    }
+    let Best {
+        face: best_face,
+        score: best_score,
+        u: best_u,
+        v: best_v,
+    } = best;
     if best_face == NO_FACE {
         return SurfacePoint {
             face: NO_FACE,
