@@ -1025,36 +1025,30 @@ fn apply_in_classes(
         }
         let owned = &owned;
         let normals_now = &*normals;
-        let ok: Vec<Option<Reassigned>> = class
+        let ok: Vec<Option<(Reassigned, Vec4)>> = class
             .par_iter()
             .map(|&v| {
                 let v = v as usize;
-                if !pending[v]
-                    || !move_keeps_fan::<true>(
-                        surfaces,
-                        level,
-                        v,
-                        &candidate[v],
-                        points,
-                        pre,
-                        normals_now,
-                    )
-                {
+                if !pending[v] {
+                    return None;
+                }
+                let to_pre = surfaces.pre_image(&candidate[v]);
+                let to = (&candidate[v], v3(to_pre));
+                if !move_keeps_fan::<true>(surfaces, level, v, to, points, pre, normals_now) {
                     return None;
                 }
                 match owned {
-                    Some(owned) => {
-                        coverage_move(surfaces, level, v, &candidate[v], owned, err, tau)
-                    }
+                    Some(owned) => coverage_move(surfaces, level, v, to, owned, err, tau),
                     None => Some(Vec::new()),
                 }
+                .map(|r| (r, to_pre))
             })
             .collect();
         for (i, &v) in class.iter().enumerate() {
-            if let Some(reassigned) = &ok[i] {
+            if let Some((reassigned, to_pre)) = &ok[i] {
                 let v = v as usize;
                 level.points[v] = candidate[v];
-                level.pre[v] = surfaces.pre_image(&candidate[v]);
+                level.pre[v] = *to_pre;
                 normals[v] = v4(surfaces.normal_at(&candidate[v]));
                 pending[v] = false;
                 for &(m, f, e) in reassigned {
@@ -1170,7 +1164,8 @@ fn by_face(owner: &[u32], faces: usize) -> (Vec<u32>, Vec<u32>) {
     (offsets, items)
 }
 
-/// Coverage check of moving vertex `v` to `to`: the vertices of M owned by the faces around
+/// Coverage check of moving vertex `v` to `to` (with `to_pre`, its pre-image on the sphere,
+/// found once by the caller): the vertices of M owned by the faces around
 /// `v` are re-assigned among those faces (their union on the sphere does not change), and the
 /// sum of squared excesses over `tau` of their distances to their flat faces of S may not
 /// grow (`err` holds the current distances). Returns the re-assignments with their new
@@ -1180,7 +1175,7 @@ fn coverage_move(
     surfaces: &Surfaces,
     level: &Level,
     v: usize,
-    to: &SurfacePoint,
+    (to, to_pre): (&SurfacePoint, Vec3),
     owned: &(Vec<u32>, Vec<u32>),
     err: &[f32],
     tau: f32,
@@ -1189,9 +1184,16 @@ fn coverage_move(
         level.topo.ring_offsets[v] as usize,
         level.topo.ring_offsets[v + 1] as usize,
     );
+    let owned_by = |k: usize| {
+        let f = level.fan_face[k] as usize;
+        &owned.1[owned.0[f] as usize..owned.0[f + 1] as usize]
+    };
+    // On fine levels most fans own no vertex of M: nothing to reassign, nothing to bound.
+    if (lo..hi).all(|k| owned_by(k).is_empty()) {
+        return Some(Vec::new());
+    }
     let sp = &surfaces.sphere_bvh.vertices;
     let mp = &surfaces.surface;
-    let to_pre = v3(surfaces.pre_image(to));
     let to_pos = pos(to);
     // Only v's corner moves: a face's distance to a point grows by at most this.
     let moved = (to_pos - pos(&level.points[v])).length();
@@ -1221,8 +1223,7 @@ fn coverage_move(
     let mut new_err = 0.0f32;
     let mut out = Vec::new();
     for k in lo..hi {
-        let f = level.fan_face[k] as usize;
-        for &m in &owned.1[owned.0[f] as usize..owned.0[f + 1] as usize] {
+        for &m in owned_by(k) {
             let e0 = err[m as usize];
             old_err += excess(e0);
             let pm = v3(mp[m as usize]);
@@ -1271,7 +1272,7 @@ fn m_normals(surfaces: &Surfaces, points: &[SurfacePoint]) -> Vec<Vec4> {
         .collect()
 }
 
-/// Whether moving vertex `v` to `to` keeps every face around it facing the way M does and
+/// Whether moving vertex `v` to `to` (pre-image `s_to`) keeps every face around it facing the way M does and
 /// positively oriented on the sphere, where it was so before. With `FACING` false only the
 /// sphere half is checked: the snap (`snap`), where M's normal is no guide at a corner.
 /// `normals` holds M's normal at each of `points` ([`m_normals`]; unread when `FACING` is
@@ -1280,7 +1281,7 @@ fn move_keeps_fan<const FACING: bool>(
     surfaces: &Surfaces,
     level: &Level,
     v: usize,
-    to: &SurfacePoint,
+    (to, s_to): (&SurfacePoint, Vec3),
     points: &[SurfacePoint],
     pre: &[Vec4],
     normals: &[Vec4],
@@ -1290,7 +1291,7 @@ fn move_keeps_fan<const FACING: bool>(
         level.topo.ring_offsets[v + 1] as usize,
     );
     let from = &points[v];
-    let (s_from, s_to) = (v3(pre[v]), v3(surfaces.pre_image(to)));
+    let s_from = v3(pre[v]);
     let ends = FACING.then(|| (v3(normals[v]), surfaces.normal_at(to)));
     level.fan[lo..hi].iter().all(|&[a, b]| {
         let (pa, pb) = (&points[a as usize], &points[b as usize]);
@@ -1633,18 +1634,19 @@ fn optimize_sphere(
                         let c = &evals[i * (DIRS + 1) + k];
                         match (fidelity, owned) {
                             (Some(tau), Some(owned)) => {
+                                let to = (c, v3(surfaces.pre_image(c)));
                                 if !move_keeps_fan::<true>(
                                     surfaces,
                                     lvl,
                                     v,
-                                    c,
+                                    to,
                                     points,
                                     &lvl.pre,
                                     normals_now,
                                 ) {
                                     return None;
                                 }
-                                coverage_move(surfaces, lvl, v, c, owned, err_ref, tau)
+                                coverage_move(surfaces, lvl, v, to, owned, err_ref, tau)
                                     .map(|r| (k, r))
                             }
                             _ => Some((k, Vec::new())),

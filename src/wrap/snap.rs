@@ -133,12 +133,22 @@ fn round(
         }
         let to = at_vertex(surfaces, first_face[m], m);
         let mut best: Option<(f32, usize, Reassigned)> = None;
+        let to_pre = surfaces.pre_image(&to);
         for &v in &level.faces[f as usize] {
             let v = v as usize;
+            let target = (&to, v3(to_pre));
             if snapped[v]
                 || level.held[v]
                 || refused[v]
-                || !move_keeps_fan::<false>(surfaces, level, v, &to, &level.points, &level.pre, &[])
+                || !move_keeps_fan::<false>(
+                    surfaces,
+                    level,
+                    v,
+                    target,
+                    &level.points,
+                    &level.pre,
+                    &[],
+                )
             {
                 continue;
             }
@@ -146,7 +156,7 @@ fn round(
             if best.as_ref().is_some_and(|b| b.0 >= angle) {
                 continue;
             }
-            if let Some(r) = coverage_move(surfaces, level, v, &to, &owned, &err, tau) {
+            if let Some(r) = coverage_move(surfaces, level, v, target, &owned, &err, tau) {
                 best = Some((angle, v, r));
             }
         }
@@ -154,7 +164,7 @@ fn round(
             continue;
         };
         level.points[v] = to;
-        level.pre[v] = surfaces.pre_image(&to);
+        level.pre[v] = to_pre;
         snapped[v] = true;
         count += 1;
         let mut stale = false;
