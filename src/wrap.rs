@@ -891,12 +891,11 @@ fn relax_surface(
         Vec::new()
     };
     let mut err = owner_errors(surfaces, level, &owner);
+    // M's normals at the vertices: the rays' directions, kept up to date by every move.
+    let mut normals = m_normals(surfaces, &level.points);
     for step in 0..steps {
         let alpha = 0.5 * (1.0 - step as f32 / steps as f32);
         let positions = level.positions();
-        // M's normals at the vertices: the rays' directions, then kept up to date for the
-        // moves' checks.
-        let mut normals = m_normals(surfaces, &level.points);
         let own_normals = level.normals();
         kernels.density(
             &level.topo.ring_offsets,
