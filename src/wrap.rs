@@ -1164,11 +1164,11 @@ fn by_face(owner: &[u32], faces: usize) -> (Vec<u32>, Vec<u32>) {
 }
 
 /// Coverage check of moving vertex `v` to `to` (with `to_pre`, its pre-image on the sphere,
-/// found once by the caller): the vertices of M owned by the faces around
-/// `v` are re-assigned among those faces (their union on the sphere does not change), and the
-/// sum of squared excesses over `tau` of their distances to their flat faces of S may not
-/// grow (`err` holds the current distances). Returns the re-assignments with their new
-/// distances when the move passes.
+/// found once by the caller): the vertices of M owned by the faces around `v` are re-assigned
+/// among those faces (their union on the sphere does not change), and the sum of squared
+/// excesses over `tau` of their distances to their flat faces of S may not grow (`err` holds
+/// the current distances). Returns the re-assignments with their new distances when the move
+/// passes.
 #[allow(clippy::too_many_arguments)]
 fn coverage_move(
     surfaces: &Surfaces,
@@ -1271,9 +1271,10 @@ fn m_normals(surfaces: &Surfaces, points: &[SurfacePoint]) -> Vec<Vec4> {
         .collect()
 }
 
-/// Whether moving vertex `v` to `to` (pre-image `s_to`) keeps every face around it facing the way M does and
-/// positively oriented on the sphere, where it was so before. With `FACING` false only the
-/// sphere half is checked: the snap (`snap`), where M's normal is no guide at a corner.
+/// Whether moving vertex `v` to `to` (pre-image `s_to`) keeps every face around it facing the
+/// way M does and positively oriented on the sphere, where it was so before. With `FACING`
+/// false only the sphere half is checked: the snap (`snap`), where M's normal is no guide at
+/// a corner.
 /// `normals` holds M's normal at each of `points` ([`m_normals`]; unread when `FACING` is
 /// false), so that a ring vertex's normal is not found again for every move beside it.
 fn move_keeps_fan<const FACING: bool>(

@@ -54,10 +54,10 @@ fn sphere_eval_finds_the_containing_face() {
     }
 }
 
-/// A query's hint (`sphere_eval::hinted`) saves the traversal where it is right and changes
-/// no answer: right, neighbouring, far, out-of-range and absent hints give the same bits, on
-/// an icosphere and on the parameterization of a shape that is not star-shaped (M' there has
-/// tiny, distorted faces), for random points and for the vertices of M' (ties on edges).
+/// A query's hint (`sphere_eval::hinted`) changes no answer: right, neighbouring, far,
+/// out-of-range and absent hints give the same bits, on an icosphere and on the
+/// parameterization of a shape that is not star-shaped (M' there has tiny, distorted faces),
+/// for random points and for the vertices of M' (ties on edges).
 #[test]
 fn a_hint_changes_no_answer_of_sphere_eval() {
     use kernels::sphere_eval::hinted;

@@ -56,7 +56,7 @@ pub const HINT_MARGIN: f32 = 1e-3;
 /// The `w` of a query that hints face `face` of M' (where the answer is expected: the face a
 /// point held before it moved). A query with `w = 0` has no hint.
 #[inline]
-pub fn hinted(q: glam::Vec3, face: u32) -> Vec4 {
+pub fn hinted(q: Vec3, face: u32) -> Vec4 {
     [
         q.x,
         q.y,

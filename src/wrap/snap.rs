@@ -134,9 +134,9 @@ fn round(
         let to = at_vertex(surfaces, first_face[m], m);
         let mut best: Option<(f32, usize, Reassigned)> = None;
         let to_pre = surfaces.pre_image(&to);
+        let target = (&to, v3(to_pre));
         for &v in &level.faces[f as usize] {
             let v = v as usize;
-            let target = (&to, v3(to_pre));
             if snapped[v]
                 || level.held[v]
                 || refused[v]
