@@ -1,6 +1,7 @@
 // The BVH both ray kernels traverse (src/kernels/bvh.rs): obvhs' Bvh2Node uploaded as is,
 // and the fixed-size stack loop of `for_each_leaf_on_ray`. The including kernel defines
-// `fn visit(face: u32)`, the body of the CPU reference's closure.
+// `fn visit(face: u32) -> f32`, the body of the CPU reference's closure: it returns its reach
+// r, and the segment is cut to [-r, r] from then on.
 
 // Mirrors `kernels::BvhNode` (48 bytes). prim_count == 0: inner node with children
 // first_index and first_index + 1; else a leaf of prim_indices[first_index ..][.. prim_count].
@@ -52,7 +53,9 @@ fn ray_hits_box(node: BvhNode, origin: vec3<f32>, inv_dir: vec3<f32>, tmin: f32,
     return t0 <= t1;
 }
 
-fn for_each_leaf_on_ray(origin: vec3<f32>, dir: vec3<f32>, tmin: f32, tmax: f32) {
+fn for_each_leaf_on_ray(origin: vec3<f32>, dir: vec3<f32>, tmin_in: f32, tmax_in: f32) {
+    var tmin = tmin_in;
+    var tmax = tmax_in;
     if (arrayLength(&nodes) == 0u) {
         return;
     }
@@ -68,7 +71,9 @@ fn for_each_leaf_on_ray(origin: vec3<f32>, dir: vec3<f32>, tmin: f32, tmax: f32)
         }
         if (node.prim_count > 0u) {
             for (var slot = node.first_index; slot < node.first_index + node.prim_count; slot++) {
-                visit(prim_indices[slot]);
+                let reach = visit(prim_indices[slot]);
+                tmin = max(tmin, -reach);
+                tmax = min(tmax, reach);
             }
         } else if (sp + 2u <= STACK_SIZE) {
             stack[sp] = node.first_index + 1u;

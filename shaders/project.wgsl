@@ -23,7 +23,8 @@ var<private> best_t: f32;
 var<private> best_u: f32;
 var<private> best_v: f32;
 
-fn visit(face: u32) {
+// Returns the reach: a face hit farther away than the best so far cannot win.
+fn visit(face: u32) -> f32 {
     let a = triangle_corner(face, 0u);
     let b = triangle_corner(face, 1u);
     let c = triangle_corner(face, 2u);
@@ -44,6 +45,7 @@ fn visit(face: u32) {
         best_u = u;
         best_v = v;
     }
+    return abs(best_t);
 }
 
 @compute @workgroup_size(64)

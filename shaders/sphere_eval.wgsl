@@ -18,7 +18,10 @@ var<private> best_score: f32;
 var<private> best_u: f32;
 var<private> best_v: f32;
 
-fn visit(face: u32) {
+var<private> has_hint: bool;
+
+// Returns the reach (Best::reach): nothing more once a face holds a hinted q by HINT_MARGIN.
+fn visit(face: u32) -> f32 {
     let a = triangle_corner(face, 0u);
     let b = triangle_corner(face, 1u);
     let c = triangle_corner(face, 2u);
@@ -38,6 +41,10 @@ fn visit(face: u32) {
             best_v = v;
         }
     }
+    if (has_hint && best_score >= HINT_MARGIN) {
+        return bitcast<f32>(0xff800000u); // -inf
+    }
+    return bitcast<f32>(0x7f800000u); // +inf
 }
 
 @compute @workgroup_size(64)
@@ -54,7 +61,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     best_score = bitcast<f32>(0xff800000u); // -inf
     best_u = 0.0;
     best_v = 0.0;
-    if (hint >= 1.0 && u32(hint) - 1u < arrayLength(&mesh_faces)) {
+    has_hint = hint >= 1.0;
+    if (has_hint && u32(hint) - 1u < arrayLength(&mesh_faces)) {
         visit(u32(hint) - 1u);
     }
     if (best_score < HINT_MARGIN) {

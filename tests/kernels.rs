@@ -158,6 +158,72 @@ fn project_matches_brute_force_nearest_front_hit() {
     }
 }
 
+/// The traversal cuts each ray to the best hit so far (the visit's reach): on the demo
+/// shape, whose concavities and finger put several sheets on most long rays, the nearest
+/// front-facing hit must still be the same face and the same bits as a search of every face
+/// (ties to the lower index), for random rays and for rays through vertices (shared edges).
+#[test]
+fn project_cut_to_its_best_hit_finds_what_a_search_of_every_face_finds() {
+    let mesh = shapes::demo_shape();
+    let verts: Vec<Vec4> = mesh.positions.iter().map(|&p| to4(p)).collect();
+    let bvh = MeshBvh::new(verts, &mesh.faces);
+    let (lo, hi) = mesh.bounds();
+    let diag = mesh.diagonal() as f32;
+    let mut rng = Rng(23);
+    let mut rays: Vec<ProjectRay> = (0..3000)
+        .map(|_| {
+            let o = lo + (hi - lo) * (rng.vec() + 1.0) * 0.5;
+            ProjectRay {
+                origin: [o.x as f32, o.y as f32, o.z as f32, diag],
+                dir: to4(rng.unit()),
+            }
+        })
+        .collect();
+    let normals = mesh.vertex_normals();
+    rays.extend(
+        mesh.positions
+            .iter()
+            .zip(&normals)
+            .step_by(7)
+            .map(|(&p, &n)| {
+                let o = p + n * (0.01 * diag as f64);
+                ProjectRay {
+                    origin: [o.x as f32, o.y as f32, o.z as f32, diag],
+                    dir: to4(-n),
+                }
+            }),
+    );
+    let out = kernels::project(&rays, &bvh);
+    let mut several = 0;
+    for (i, (ray, r)) in rays.iter().zip(&out).enumerate() {
+        let o = Vec3::from_slice(&ray.origin[..3]);
+        let d = Vec3::from_slice(&ray.dir[..3]);
+        let mut best = (f32::INFINITY, NO_FACE);
+        let mut hits = 0;
+        for f in 0..mesh.faces.len() as u32 {
+            let [a, b, c] = bvh.triangle(f);
+            let (t, u, v, det) = kernels::sphere_eval::intersect_triangle(o, d, a, b, c);
+            let eps = kernels::project::EDGE_EPS;
+            if det < 0.0 && u >= -eps && v >= -eps && u + v <= 1.0 + eps && t.abs() <= diag {
+                hits += 1;
+                if t.abs() < best.0.abs() {
+                    best = (t, f);
+                }
+            }
+        }
+        several += usize::from(hits >= 2);
+        assert_eq!(r.face, best.1, "ray {i}: face");
+        if best.1 != NO_FACE {
+            assert_eq!(r.t.to_bits(), best.0.to_bits(), "ray {i}: t");
+        }
+    }
+    assert!(
+        several * 10 > rays.len(),
+        "only {several} of {} rays meet two or more front-facing sheets",
+        rays.len()
+    );
+}
+
 #[test]
 fn relax_sphere_mode_stays_on_the_sphere_and_surface_mode_is_tangential() {
     let m = shapes::icosphere(3);

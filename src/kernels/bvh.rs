@@ -128,14 +128,20 @@ pub fn ray_hits_box(
 
 /// Visit every face in a leaf whose box the segment touches, in the shader's stack order
 /// (the second child is pushed first, so the first child is visited first).
+///
+/// `visit` returns its *reach* r: from then on the segment is cut to `[-r, r]` (within
+/// `[tmin, tmax]`), so boxes the ray meets only farther than r from the origin are skipped.
+/// A kernel that wants the nearest hit returns the |t| of its best hit so far (a face hit
+/// farther away cannot win, and the padded boxes keep every face hit within r); one that
+/// wants every face on the segment returns infinity.
 #[inline]
 pub fn for_each_leaf_on_ray(
     bvh: &MeshBvh,
     origin: glam::Vec3,
     dir: glam::Vec3,
-    tmin: f32,
-    tmax: f32,
-    mut visit: impl FnMut(u32),
+    mut tmin: f32,
+    mut tmax: f32,
+    mut visit: impl FnMut(u32) -> f32,
 ) {
     if bvh.nodes.is_empty() {
         return;
@@ -156,7 +162,9 @@ pub fn for_each_leaf_on_ray(
         }
         if node.prim_count > 0 {
             for slot in node.first_index..node.first_index + node.prim_count {
-                visit(bvh.prim_indices[slot as usize]);
+                let reach = visit(bvh.prim_indices[slot as usize]);
+                tmin = tmin.max(-reach);
+                tmax = tmax.min(reach);
             }
         } else if sp + 2 <= STACK_SIZE {
             stack[sp] = node.first_index + 1;

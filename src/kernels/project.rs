@@ -55,6 +55,8 @@ pub fn project_invocation(id: usize, rays: &[ProjectRay], mesh: &MeshBvh) -> Sur
             best_u = u;
             best_v = v;
         }
+        // A face hit farther away cannot win.
+        best_t.abs()
     });
     if best_face == NO_FACE {
         return SurfacePoint {

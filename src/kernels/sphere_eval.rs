@@ -9,7 +9,10 @@
 //!
 //! A query may name the face where it is expected ([`hinted`]: most queries are a vertex's
 //! pre-image moved a little). When that face holds it well inside, the ray meets no other face
-//! and the traversal is skipped; the answer is the same bits either way.
+//! and the traversal is skipped; the answer is the same bits either way. A hinted query with
+//! a wrong hint ends its traversal at the first face that holds it that well, for the same
+//! reason. A query without a hint takes the whole traversal: it may be asked of a mesh whose
+//! faces overlap (the sphere image of S, where S folds), and the best score decides there.
 
 use super::{MeshBvh, NO_FACE, SurfacePoint, Vec4, bvh::for_each_leaf_on_ray, v3};
 use glam::Vec3;
@@ -98,12 +101,25 @@ impl Best {
             }
         }
     }
+
+    /// The traversal's reach (see [`for_each_leaf_on_ray`]) for a hinted query: nothing
+    /// more once a face holds it by [`HINT_MARGIN`] (no other face can: a hint says that the
+    /// faces do not overlap), the whole segment before that.
+    #[inline]
+    fn reach(&self) -> f32 {
+        if self.score >= HINT_MARGIN {
+            f32::NEG_INFINITY
+        } else {
+            f32::INFINITY
+        }
+    }
 }
 
 /// One invocation of `sphere_eval`: query `id` against the BVH of M' (`sphere`), evaluated on
 /// the vertices of M (`surface`, same faces). A query whose `w` hints a face ([`hinted`]) that
-/// holds it by at least [`HINT_MARGIN`] skips the traversal; any other query, or a wrong hint,
-/// takes the full traversal.
+/// holds it by at least [`HINT_MARGIN`] skips the traversal; with a wrong hint it ends the
+/// traversal at the first face that holds it that well; a query without a hint takes the
+/// whole traversal.
 #[inline]
 pub fn sphere_eval_invocation(
     id: usize,
@@ -113,14 +129,20 @@ pub fn sphere_eval_invocation(
 ) -> SurfacePoint {
     let q = v3(queries[id]);
     let hint = queries[id][3];
+    let has_hint = hint >= 1.0;
     let mut best = Best::NONE;
-    if hint >= 1.0 && hint as u32 - 1 < sphere.faces.len() as u32 {
+    if has_hint && hint as u32 - 1 < sphere.faces.len() as u32 {
         best.visit(sphere, q, hint as u32 - 1);
     }
     if best.score < HINT_MARGIN {
         best = Best::NONE;
         for_each_leaf_on_ray(sphere, Vec3::ZERO, q, 0.0, 4.0, |face| {
-            best.visit(sphere, q, face)
+            best.visit(sphere, q, face);
+            if has_hint {
+                best.reach()
+            } else {
+                f32::INFINITY
+            }
         });
     }
     let Best {

@@ -225,7 +225,7 @@ fn shape_diameter(mesh: &TriMesh, bvh: &MeshBvh, f: usize) -> f64 {
         let mut best = f32::INFINITY;
         for_each_leaf_on_ray(bvh, origin, d, 0.0, f32::INFINITY, |g| {
             if g as usize == f {
-                return;
+                return best;
             }
             let [p, q, r] = bvh.triangle(g);
             let (t, u, v, det) = intersect_triangle(origin, d, p, q, r);
@@ -233,6 +233,7 @@ fn shape_diameter(mesh: &TriMesh, bvh: &MeshBvh, f: usize) -> f64 {
             if det < 0.0 && u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0 && t < best {
                 best = t;
             }
+            best
         });
         if best.is_finite() {
             lengths.push(best as f64);
