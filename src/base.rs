@@ -177,16 +177,27 @@ fn face_adjacency(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
         .collect()
 }
 
-/// Locate q in a spherical triangulation by walking from `start`; brute force if the walk
-/// does not settle (it can cycle on non-Delaunay triangulations).
-fn locate(q: DVec3, start: u32, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]]) -> u32 {
+/// The planes through the centre and each edge of each face: `sides[f][k]` = a × b for the
+/// edge a → b from corner k, so that `det(q, a, b)` = `q · sides[f][k]`, the same bits.
+fn edge_planes(pts: &[DVec3], faces: &[[u32; 3]]) -> Vec<[DVec3; 3]> {
+    faces
+        .iter()
+        .map(|face| {
+            std::array::from_fn(|k| pts[face[k] as usize].cross(pts[face[(k + 1) % 3] as usize]))
+        })
+        .collect()
+}
+
+/// Locate q in a spherical triangulation (its faces' [`edge_planes`] and adjacency) by walking
+/// from `start`; brute force if the walk does not settle (it can cycle on non-Delaunay
+/// triangulations).
+fn locate(q: DVec3, start: u32, sides: &[[DVec3; 3]], adj: &[[u32; 3]]) -> u32 {
     let mut f = start as usize;
-    'walk: for _ in 0..4 * faces.len() + 8 {
-        let face = faces[f];
+    'walk: for _ in 0..4 * sides.len() + 8 {
         let mut worst = 0.0;
         let mut next = usize::MAX;
-        for k in 0..3 {
-            let d = det(q, pts[face[k] as usize], pts[face[(k + 1) % 3] as usize]);
+        for (k, &side) in sides[f].iter().enumerate() {
+            let d = q.dot(side);
             if d < worst {
                 worst = d;
                 next = k;
@@ -202,12 +213,12 @@ fn locate(q: DVec3, start: u32, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 
         f = n as usize;
     }
     // Fallback: the face with the best (largest) minimum edge determinant.
-    (0..faces.len())
+    (0..sides.len())
         .max_by(|&a, &b| {
             let s = |f: usize| {
-                let face = faces[f];
-                (0..3)
-                    .map(|k| det(q, pts[face[k] as usize], pts[face[(k + 1) % 3] as usize]))
+                sides[f]
+                    .iter()
+                    .map(|&n| q.dot(n))
                     .fold(f64::INFINITY, f64::min)
             };
             s(a).total_cmp(&s(b))
@@ -280,9 +291,11 @@ impl Cells {
 
     fn assign(&mut self, pts: &[DVec3], faces: &[[u32; 3]], adj: &[[u32; 3]]) {
         let dirs = &self.dirs;
-        self.cell.par_iter_mut().enumerate().for_each(|(i, c)| {
-            *c = locate(dirs[i], (*c).min(faces.len() as u32 - 1), pts, faces, adj)
-        });
+        let sides = edge_planes(pts, faces);
+        self.cell
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(i, c)| *c = locate(dirs[i], (*c).min(faces.len() as u32 - 1), &sides, adj));
     }
 
     fn areas(&self, face_count: usize) -> Vec<f64> {
