@@ -45,6 +45,9 @@ fn visit(face: u32) -> f32 {
         best_u = u;
         best_v = v;
     }
+    if (best_face == NO_FACE) {
+        return ray_tmax;
+    }
     return abs(best_t);
 }
 

@@ -42,9 +42,9 @@ fn visit(face: u32) -> f32 {
         }
     }
     if (has_hint && best_score >= HINT_MARGIN) {
-        return bitcast<f32>(0xff800000u); // -inf
+        return -1.0;
     }
-    return bitcast<f32>(0x7f800000u); // +inf
+    return HUGE;
 }
 
 @compute @workgroup_size(64)

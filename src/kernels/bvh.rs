@@ -133,7 +133,9 @@ pub fn ray_hits_box(
 /// `[tmin, tmax]`), so boxes the ray meets only farther than r from the origin are skipped.
 /// A kernel that wants the nearest hit returns the |t| of its best hit so far (a face hit
 /// farther away cannot win, and the padded boxes keep every face hit within r); one that
-/// wants every face on the segment returns infinity.
+/// wants every face on the segment returns at least its bound (1e30: no cut); a negative
+/// reach leaves the segment empty and ends the traversal. All finite, so that a GPU that does
+/// not keep infinities cuts the same.
 #[inline]
 pub fn for_each_leaf_on_ray(
     bvh: &MeshBvh,

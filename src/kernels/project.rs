@@ -56,7 +56,11 @@ pub fn project_invocation(id: usize, rays: &[ProjectRay], mesh: &MeshBvh) -> Sur
             best_v = v;
         }
         // A face hit farther away cannot win.
-        best_t.abs()
+        if best_face == NO_FACE {
+            tmax
+        } else {
+            best_t.abs()
+        }
     });
     if best_face == NO_FACE {
         return SurfacePoint {

@@ -51,6 +51,9 @@ pub fn interpolate(verts: &[Vec4], face: [u32; 4], u: f32, v: f32) -> ([f32; 3],
     ([p.x, p.y, p.z], [u, v])
 }
 
+/// The reach that cuts nothing (the segment is [0, 4]); `HUGE` in the shaders.
+const NO_CUT: f32 = 1e30;
+
 /// Smallest barycentric weight at which a query inside its hinted face is answered without the
 /// BVH. The faces of M' do not overlap (no flips), so no other face holds a point this far
 /// inside one: the answer is the one the traversal gives.
@@ -108,9 +111,9 @@ impl Best {
     #[inline]
     fn reach(&self) -> f32 {
         if self.score >= HINT_MARGIN {
-            f32::NEG_INFINITY
+            -1.0
         } else {
-            f32::INFINITY
+            NO_CUT
         }
     }
 }
@@ -138,11 +141,7 @@ pub fn sphere_eval_invocation(
         best = Best::NONE;
         for_each_leaf_on_ray(sphere, Vec3::ZERO, q, 0.0, 4.0, |face| {
             best.visit(sphere, q, face);
-            if has_hint {
-                best.reach()
-            } else {
-                f32::INFINITY
-            }
+            if has_hint { best.reach() } else { NO_CUT }
         });
     }
     let Best {
