@@ -910,3 +910,50 @@ pub fn intrinsic_flips(base: &BaseMesh, level: &TriMesh, k: u32) -> Option<(Base
         )
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `locate` with the precomputed edge planes finds, from any start, the face whose three
+    /// edge determinants are all non-negative, on the icosahedron and on a jittered copy
+    /// (not Delaunay, where walks can take long ways round).
+    #[test]
+    fn locate_walks_to_the_face_that_holds_the_point() {
+        let (pts, faces) = icosahedron();
+        let mut state = 7u64;
+        let mut rnd = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let jittered: Vec<DVec3> = pts
+            .iter()
+            .map(|&p| (p + DVec3::new(rnd(), rnd(), rnd()) * 0.3).normalize())
+            .collect();
+        for (what, pts) in [("icosahedron", pts), ("jittered", jittered)] {
+            assert!(
+                faces.iter().all(|f| det(
+                    pts[f[0] as usize],
+                    pts[f[1] as usize],
+                    pts[f[2] as usize]
+                ) > 0.0),
+                "{what}: every face positive"
+            );
+            let adj = face_adjacency(&faces);
+            let sides = edge_planes(&pts, &faces);
+            for i in 0..2000 {
+                let q = DVec3::new(rnd(), rnd(), rnd()).normalize();
+                let start = (i % faces.len()) as u32;
+                let f = locate(q, start, &sides, &adj) as usize;
+                let t = faces[f];
+                for k in 0..3 {
+                    let d = det(q, pts[t[k] as usize], pts[t[(k + 1) % 3] as usize]);
+                    assert!(d >= 0.0, "{what}, query {i}: face {f} edge {k} det {d}");
+                    assert_eq!(d, q.dot(sides[f][k]), "{what}: the plane gives det's bits");
+                }
+            }
+        }
+    }
+}
