@@ -105,12 +105,12 @@ impl Best {
         }
     }
 
-    /// The traversal's reach (see [`for_each_leaf_on_ray`]) for a hinted query: nothing
+    /// The traversal's reach (see [`for_each_leaf_on_ray`]): for a hinted query, nothing
     /// more once a face holds it by [`HINT_MARGIN`] (no other face can: a hint says that the
-    /// faces do not overlap), the whole segment before that.
+    /// faces do not overlap); otherwise the whole segment.
     #[inline]
-    fn reach(&self) -> f32 {
-        if self.score >= HINT_MARGIN {
+    fn reach(&self, has_hint: bool) -> f32 {
+        if has_hint && self.score >= HINT_MARGIN {
             -1.0
         } else {
             NO_CUT
@@ -141,7 +141,7 @@ pub fn sphere_eval_invocation(
         best = Best::NONE;
         for_each_leaf_on_ray(sphere, Vec3::ZERO, q, 0.0, 4.0, |face| {
             best.visit(sphere, q, face);
-            if has_hint { best.reach() } else { NO_CUT }
+            best.reach(has_hint)
         });
     }
     let Best {
