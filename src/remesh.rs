@@ -677,6 +677,8 @@ pub struct BaseCandidate {
     pub goals_met: u32,
     /// Within [`HAUSDORFF_SLACK`] of the grown base's distance (the grown base always is).
     pub eligible: bool,
+    /// Among the candidates: the base chosen. For `Summary::repair_probe`: its run (with the
+    /// repair after every level) is the one that went on to the finest level.
     pub chosen: bool,
 }
 
@@ -967,7 +969,8 @@ pub fn choose_base<'a>(
         let (mut c, w2) = measure(strategy, &base, &every)?;
         c.flips = measured[best].flips;
         c.eligible = c.hausdorff <= bound;
-        if c.goals_met >= measured[best].goals_met {
+        c.chosen = c.goals_met >= measured[best].goals_met;
+        if c.chosen {
             w = w2;
         }
         repair_probe = Some(c);

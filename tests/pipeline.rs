@@ -466,6 +466,7 @@ fn check_base_choice(
         r.goals_met >= expected.goals_met,
         "{name}"
     );
+    assert_eq!(r.chosen, s.repair_every_level, "{name}");
     expected.clone()
 }
 
