@@ -4,6 +4,7 @@
 //! - [`demo_shape`]: a closed genus-0 surface that is *not* star-shaped from any point (a hook:
 //!   a long thin finger that turns into a thick deep U), so that the radial projection of a
 //!   sphere-parameterization approach has no valid centre, while shrink wrapping still works.
+//! - [`coil`]: a long tube wound around an axis, far from star-shaped.
 //! - [`is_star_shaped_from`], [`max_radial_crossings`]: to show that.
 
 use crate::mesh::TriMesh;
@@ -274,6 +275,56 @@ pub fn demo_shape_with(n: u32) -> TriMesh {
         }
     }
     TriMesh::new(positions, faces)
+}
+
+/// A coiled tube: a closed genus-0 mesh that winds `turns` times around the z axis (a helix
+/// of radius 1 and pitch 0.94, tube radius 0.12, flat caps fanned from the centre of each end).
+/// `around` vertices per ring, `rings` rings along the coil. A long tube (length ≈ 6.3 ×
+/// `turns`, about 8 circumferences per turn) that is far from star-shaped: its sphere map
+/// is far from isometric (at 3 turns, 24 × 380: spherical over surface area share from
+/// 6e-3 to 30 per face).
+pub fn coil(turns: f64, around: u32, rings: u32) -> TriMesh {
+    assert!(
+        around >= 3 && rings >= 2,
+        "coil: at least 3 around and 2 rings"
+    );
+    let (radius, pitch, tube) = (1.0, 0.15, 0.12);
+    let end = 2.0 * PI * turns;
+    let mut positions = Vec::with_capacity((around * rings + 2) as usize);
+    for i in 0..rings {
+        let t = end * f64::from(i) / f64::from(rings - 1);
+        let (s, c) = t.sin_cos();
+        let centre = DVec3::new(radius * c, radius * s, pitch * t);
+        let tangent = DVec3::new(-radius * s, radius * c, pitch).normalize();
+        let normal = DVec3::new(-c, -s, 0.0);
+        let binormal = tangent.cross(normal);
+        for j in 0..around {
+            let (sa, ca) = (2.0 * PI * f64::from(j) / f64::from(around)).sin_cos();
+            positions.push(centre + tube * (ca * normal + sa * binormal));
+        }
+    }
+    let (first, last) = (positions.len() as u32, positions.len() as u32 + 1);
+    positions.push(DVec3::new(radius, 0.0, 0.0));
+    let (s, c) = end.sin_cos();
+    positions.push(DVec3::new(radius * c, radius * s, pitch * end));
+    let mut faces = Vec::with_capacity((2 * around * rings) as usize);
+    for i in 0..rings - 1 {
+        for j in 0..around {
+            let (a, b) = (i * around + j, i * around + (j + 1) % around);
+            faces.push([a, a + around, b + around]);
+            faces.push([a, b + around, b]);
+        }
+    }
+    let top = (rings - 1) * around;
+    for j in 0..around {
+        faces.push([first, j, (j + 1) % around]);
+        faces.push([last, top + (j + 1) % around, top + j]);
+    }
+    let mut m = TriMesh::new(positions, faces);
+    if m.signed_volume() < 0.0 {
+        m.faces.iter_mut().for_each(|f| f.swap(1, 2));
+    }
+    m
 }
 
 /// Area-weighted centroid of the surface.

@@ -217,6 +217,7 @@ fn hierarchy_invariants_on_generated_shapes() {
         ("icosphere", shapes::icosphere(4)),
         ("ellipsoid", shapes::ellipsoid(DVec3::new(3.0, 1.0, 0.5), 4)),
         ("demo", shapes::demo_shape()),
+        ("coil", shapes::coil(2.0, 16, 160)),
     ];
     for (name, mesh) in cases {
         let r = run(mesh, 3);

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use shrinkwrap::TriMesh;
 use shrinkwrap::metrics::angle_stats;
 use shrinkwrap::shapes::{
-    demo_shape, ellipsoid, icosahedron, icosphere, is_star_shaped_from, max_radial_crossings,
+    coil, demo_shape, ellipsoid, icosahedron, icosphere, is_star_shaped_from, max_radial_crossings,
     surface_centroid,
 };
 use std::collections::HashMap;
@@ -312,4 +312,21 @@ fn demo_shape_does_not_self_intersect() {
         hits.len(),
         &hits[..hits.len().min(5)]
     );
+}
+
+#[test]
+fn coil_is_closed_genus0_outward_not_star_shaped_and_does_not_self_intersect() {
+    for (turns, around, rings) in [(3.0, 24, 380), (1.5, 8, 40)] {
+        let m = coil(turns, around, rings);
+        let name = format!("coil {turns} turns");
+        assert_eq!(m.faces.len(), (2 * around * rings) as usize, "{name}");
+        check_closed_genus0_outward(&name, &m);
+        let (lo, hi) = m.bounds();
+        for c in [surface_centroid(&m), 0.5 * (lo + hi)] {
+            assert!(!is_star_shaped_from(&m, c), "{name}: star-shaped from {c}");
+            assert!(max_radial_crossings(&m, c, 2000) >= 2, "{name}");
+        }
+        let hits = self_intersections(&m);
+        assert!(hits.is_empty(), "{name}: {} intersecting pairs", hits.len());
+    }
 }

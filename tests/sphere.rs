@@ -340,6 +340,13 @@ fn extreme_shapes() {
     check("needle finger", &m);
 }
 
+/// A long coiled tube (3 turns, length about 25 circumferences): the map is far from
+/// isometric (area ratios from about 6e-3 to 30), and must still be one-to-one.
+#[test]
+fn coiled_tube() {
+    check("coil 3 turns", &shrinkwrap::shapes::coil(3.0, 24, 380));
+}
+
 /// One midpoint 1-to-4 split of igea: about 1.07 M faces (run with `--ignored`).
 #[test]
 #[ignore]
