@@ -6,7 +6,7 @@
 use crate::base::{self, BaseMesh, BaseOptions, BaseStrategy};
 use crate::kernels::Kernels;
 use crate::mesh::validate;
-use crate::metrics::{self, AngleStats, Distances, ThinParts, ThinReport};
+use crate::metrics::{self, AngleStats, Distances, StripReport, ThinParts, ThinReport};
 use crate::sphere::{self, Distortion};
 use crate::subdivide::BaseCoord;
 use crate::wrap::{Hierarchy, LevelStats, Progress, Surfaces, WrapOptions, Wrapping};
@@ -102,6 +102,9 @@ pub struct Summary {
     /// How much of M is a tube thinner than a base patch ([`metrics::thickness`]); absent
     /// with `skip_metrics`.
     pub thin_parts: Option<ThinReport>,
+    /// How many base patches of S_m are strips, and how many of its faces with an angle
+    /// under 5° they hold ([`metrics::patches`]); absent with `skip_metrics`.
+    pub patch_shapes: Option<StripReport>,
     pub backend: String,
     pub per_level: Vec<LevelStats>,
     pub seconds: Timings,
@@ -515,7 +518,6 @@ pub fn remesh(
     if let Some(hint) = thin_parts.and_then(|t| t.hint(base.faces.len())) {
         notes.push(hint);
     }
-    timings.metrics += t.elapsed().as_secs_f64();
     let FinestGoals {
         distances,
         angles,
@@ -523,6 +525,12 @@ pub fn remesh(
         patch_area_cv,
     } = goals;
     let finest = hierarchy.levels.last().expect("level 0 exists");
+    let patch_shapes =
+        (!opts.skip_metrics).then(|| metrics::strip_report(finest, base.faces.len()));
+    if let Some(note) = patch_shapes.and_then(|p| p.note()) {
+        notes.push(note);
+    }
+    timings.metrics += t.elapsed().as_secs_f64();
     let fallbacks: usize = hierarchy
         .stats
         .iter()
@@ -558,6 +566,7 @@ pub fn remesh(
         angles,
         folded_edges,
         thin_parts,
+        patch_shapes,
         backend: kernels.name(),
         per_level: hierarchy.stats.clone(),
         seconds: timings,

@@ -6,9 +6,10 @@ use common::Rng;
 use glam::DVec3;
 use shrinkwrap::TriMesh;
 use shrinkwrap::kernels::bvh::MeshBvh;
+use shrinkwrap::metrics::patches::{STRIP_RATIO, patch_ratios};
 use shrinkwrap::metrics::{
     ClosestPoint, DistanceOptions, ThinParts, angle_stats, coefficient_of_variation, folded_edges,
-    surface_distances, surface_distances_with,
+    strip_report, surface_distances, surface_distances_with,
 };
 use shrinkwrap::shapes::{demo_shape, demo_shape_with, ellipsoid, icosahedron, icosphere};
 use std::path::PathBuf;
@@ -456,4 +457,66 @@ fn thin_share_finds_tubes_and_falls_with_the_base_size() {
     let plate = thin_parts(&ellipsoid(DVec3::new(1.0, 1.0, 0.02), 5));
     assert!(plate.share(72) < 0.1, "plate: {}", plate.share(72));
     assert!(plate.report(72).hint(72).is_none() && sphere.report(20).hint(20).is_none());
+}
+
+/// The isoperimetric ratio of a patch, perimeter² / (12·√3 · area): exactly 1 for the
+/// icosahedron's faces (a level 0, one face per patch); close to 1 for the patches of an
+/// icosphere (spherical triangles, 0.845); on the icosphere stretched 8-fold along x no patch
+/// is a strip yet, 14-fold the patches along the long axis are, and they hold every sliver.
+#[test]
+fn patch_ratios_find_the_strips_that_hold_the_slivers() {
+    let ratios = patch_ratios(&icosahedron(), 20);
+    assert_eq!(ratios.len(), 20);
+    for r in &ratios {
+        assert!((r - 1.0).abs() < 1e-12, "{r}");
+    }
+    // One patch per face of a mesh: the ratio is the triangle's own, from its sides.
+    let m = ellipsoid(DVec3::new(3.0, 1.0, 0.5), 0);
+    for (f, r) in patch_ratios(&m, 20).iter().enumerate() {
+        let [a, b, c] = m.corners(f);
+        let p = a.distance(b) + b.distance(c) + c.distance(a);
+        let expected = p * p / (12.0 * 3f64.sqrt() * m.face_area(f));
+        assert!((r - expected).abs() < 1e-12 * expected, "face {f}");
+    }
+    let sphere = icosphere(4);
+    let s = strip_report(&sphere, 20);
+    eprintln!("icosphere(4) over its 20 faces: {s:?}");
+    assert_eq!((s.patches, s.strips, s.slivers), (20, 0, 0));
+    // A spherical triangle encloses more area than a flat one of its perimeter: with the
+    // icosahedron's edge angle θ = acos(1/√5) and area 4π/20, (3θ)² / (12·√3 · 4π/20) = 0.845.
+    let theta = (1.0 / 5f64.sqrt()).acos();
+    let spherical =
+        (3.0 * theta).powi(2) / (12.0 * 3f64.sqrt() * 4.0 * std::f64::consts::PI / 20.0);
+    for r in patch_ratios(&sphere, 20) {
+        assert!((r - spherical).abs() < 0.005, "{r} against {spherical}");
+    }
+    assert!(s.note().is_none());
+    let s = strip_report(&ellipsoid(DVec3::new(8.0, 1.0, 1.0), 4), 20);
+    eprintln!("ellipsoid 8:1:1 over its 20 base faces: {s:?}");
+    assert_eq!((s.strips, s.slivers), (0, 0), "{s:?}");
+    assert!(s.ratio_max > 2.0, "{s:?}");
+    let needle = ellipsoid(DVec3::new(14.0, 1.0, 1.0), 4);
+    let s = strip_report(&needle, 20);
+    eprintln!("ellipsoid 14:1:1 over its 20 base faces: {s:?}");
+    let ratios = patch_ratios(&needle, 20);
+    assert_eq!(
+        s.strips,
+        ratios.iter().filter(|&&r| r > STRIP_RATIO).count()
+    );
+    assert!(s.strips > 0 && s.strips < 20, "{s:?}");
+    assert_eq!(s.slivers, angle_stats(&needle).below_5deg);
+    assert!(s.slivers > 0 && s.slivers_in_strips == s.slivers, "{s:?}");
+    let per = needle.faces.len() / 20;
+    let in_strips = (0..needle.faces.len())
+        .filter(|&f| {
+            let [a, b, c] = shrinkwrap::metrics::stats::face_angles_deg(&needle, f);
+            a.min(b).min(c) < 5.0 && ratios[f / per] > STRIP_RATIO
+        })
+        .count();
+    assert_eq!(s.slivers_in_strips, in_strips);
+    let note = s.note().expect("a note when there are slivers");
+    assert!(
+        note.contains(&format!("{} of the {} faces", in_strips, s.slivers)),
+        "{note}"
+    );
 }

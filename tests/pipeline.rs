@@ -893,6 +893,21 @@ fn check_thin_parts(name: &str, s: &shrinkwrap::remesh::Summary) {
         thin.faces_for_1pct
     );
     assert_eq!(noted, thin.area_share >= THIN_SHARE_NOTE, "{name}: note");
+    // The strip patches (metrics::patches) count the same slivers as the angle statistics,
+    // and are noted exactly when there are slivers.
+    let p = s.patch_shapes.expect("measured with the distances");
+    eprintln!("{name}: patch shapes {p:?}");
+    assert_eq!(
+        (p.patches, p.slivers),
+        (s.base_faces, s.angles.below_5deg),
+        "{name}"
+    );
+    assert!(p.slivers_in_strips <= p.slivers && p.strips <= p.patches);
+    let strip_note = s
+        .notes
+        .iter()
+        .any(|n| n.contains("base patches that are strips"));
+    assert_eq!(strip_note, p.slivers > 0, "{name}: strip note");
     if s.base_faces <= 150 {
         assert!(
             thin.area_share_150 <= thin.area_share,

@@ -6,10 +6,12 @@
 //! - [`distances`]: two-sided surface distances (Hausdorff, RMS) relative to the reference
 //!   mesh's bounding-box diagonal, from area-proportional samples plus all vertices;
 //! - [`stats`]: per-triangle angle statistics, folded edges, coefficient of variation;
+//! - [`patches`]: the shapes of the base patches on a level (strips hold the slivers);
 //! - [`thickness`]: how much of M is a tube thinner than a base patch (why slivers are left).
 
 pub mod closest;
 pub mod distances;
+pub mod patches;
 pub mod stats;
 pub mod thickness;
 
@@ -18,5 +20,6 @@ pub use distances::{
     DistanceOptions, Distances, sample_surface, surface_distances, surface_distances_with,
     vertex_hausdorff,
 };
+pub use patches::{StripReport, strip_report};
 pub use stats::{AngleStats, angle_stats, coefficient_of_variation, folded_edges};
 pub use thickness::{ThinParts, ThinReport};
