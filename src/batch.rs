@@ -91,6 +91,15 @@ pub struct Row {
     pub hausdorff: Option<f64>,
     pub rms: Option<f64>,
     pub min_angle_p1_deg: Option<f64>,
+    /// Faces of the result with an angle under 5°, its folded edges and its base-patch area
+    /// CV (the report's `angles.below_5deg`, `folded_edges`, `patch_area_cv`). Absent from the
+    /// rows of runs before these columns, which read as empty.
+    #[serde(default)]
+    pub below_5deg: Option<usize>,
+    #[serde(default)]
+    pub folded_edges: Option<usize>,
+    #[serde(default)]
+    pub patch_area_cv: Option<f64>,
     /// Wall-clock seconds of the conversion (for `skipped`: of the earlier run).
     pub seconds: f64,
 }
@@ -112,6 +121,9 @@ impl Row {
             hausdorff: None,
             rms: None,
             min_angle_p1_deg: None,
+            below_5deg: None,
+            folded_edges: None,
+            patch_area_cv: None,
             seconds,
         }
     }
@@ -677,6 +689,9 @@ fn row_of_report(rel: &str, s: &serde_json::Value, seconds: f64) -> Row {
         hausdorff: s["distances"]["hausdorff"].as_f64(),
         rms: s["distances"]["rms"].as_f64(),
         min_angle_p1_deg: s["angles"]["p1_deg"].as_f64(),
+        below_5deg: s["angles"]["below_5deg"].as_u64().map(|v| v as usize),
+        folded_edges: count("folded_edges"),
+        patch_area_cv: s["patch_area_cv"].as_f64(),
         seconds,
     }
 }

@@ -149,6 +149,21 @@ fn batch_gives_each_file_its_status_and_a_rerun_skips_the_finished_ones() {
             assert!(row.rms.unwrap() > 0.0 && row.rms.unwrap() <= row.hausdorff.unwrap());
             assert!(row.min_angle_p1_deg.unwrap() > 0.0);
             assert!(row.seconds > 0.0);
+            // The quality columns are the report's own figures.
+            let report: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(folder.join("report.json")).unwrap())
+                    .unwrap();
+            let s = &report["summary"];
+            assert_eq!(
+                (row.below_5deg, row.folded_edges),
+                (
+                    s["angles"]["below_5deg"].as_u64().map(|v| v as usize),
+                    s["folded_edges"].as_u64().map(|v| v as usize)
+                ),
+                "{path}"
+            );
+            assert_eq!(row.patch_area_cv, s["patch_area_cv"].as_f64(), "{path}");
+            assert!(row.patch_area_cv.unwrap() > 0.0, "{path}");
             for f in [
                 "remeshed.obj",
                 "report.json",
@@ -500,4 +515,33 @@ fn memory_limit_is_shared_among_the_children() {
     for row in rows_by_path(&out.join("summary.csv")).values() {
         assert_eq!(row.status, "ok", "{row:?}");
     }
+}
+
+/// A summary or a `batch.json` row written before the quality columns (`below_5deg`,
+/// `folded_edges`, `patch_area_cv`) still reads, with those columns empty.
+#[test]
+fn rows_written_before_the_quality_columns_still_read() {
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("summary.csv");
+    std::fs::write(
+        &csv,
+        "path,status,message,faces_in,faces_out,base_faces,hausdorff,rms,min_angle_p1_deg,seconds\n\
+         a.obj,ok,,20,320,20,0.01,0.001,30.5,1.5\n",
+    )
+    .unwrap();
+    let rows = batch::read_summary(&csv).unwrap();
+    assert_eq!(rows.len(), 1);
+    let r = &rows[0];
+    assert_eq!(
+        (r.faces_out, r.min_angle_p1_deg, r.seconds),
+        (Some(320), Some(30.5), 1.5)
+    );
+    assert_eq!(
+        (r.below_5deg, r.folded_edges, r.patch_area_cv),
+        (None, None, None)
+    );
+    let json = r#"{"path":"a.obj","status":"ok","message":"","faces_in":20,"faces_out":320,
+        "base_faces":20,"hausdorff":0.01,"rms":0.001,"min_angle_p1_deg":30.5,"seconds":1.5}"#;
+    let row: Row = serde_json::from_str(json).unwrap();
+    assert_eq!(&row, r);
 }
