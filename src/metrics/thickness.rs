@@ -161,7 +161,7 @@ impl ThinReport {
             None => format!("no base of up to {MAX_HINT_FACES} faces takes it under 1%"),
         };
         Some(format!(
-            "{:.1}% of the input's area is on parts thinner than a base patch (legs, tails, spikes: their circumference is under the patch edge), where a patch is a strip along the part or holds a whole part, and its triangles are stretched; a larger base shortens them: {more}",
+            "{:.1}% of the input's area is on parts thinner than a base patch (legs, tails, spikes: their circumference is under the patch edge), where the patches are strips along the part or wrap around it, and their triangles are stretched; a larger base shortens them: {more}",
             100.0 * self.area_share
         ))
     }
