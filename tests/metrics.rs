@@ -467,6 +467,9 @@ fn thin_share_finds_tubes_and_falls_with_the_base_size() {
 fn patch_ratios_find_the_strips_that_hold_the_slivers() {
     let ratios = patch_ratios(&icosahedron(), 20);
     assert_eq!(ratios.len(), 20);
+    // Faces that do not split into equal patches give no ratios (and no strips).
+    assert!(patch_ratios(&icosahedron(), 3).is_empty());
+    assert_eq!(strip_report(&icosahedron(), 3).strips, 0);
     for r in &ratios {
         assert!((r - 1.0).abs() < 1e-12, "{r}");
     }

@@ -55,10 +55,10 @@ impl StripReport {
 /// Isoperimetric ratio of every base patch of `level` (`base_faces` patches of equal face
 /// count): perimeter² / (12·√3 · area), the perimeter summed over the edges whose two faces
 /// lie in different patches (on a closed manifold level, each edge has two faces). A patch of
-/// zero area gives infinity.
+/// zero area gives infinity; a face count that is not a multiple of `base_faces` gives none.
 pub fn patch_ratios(level: &TriMesh, base_faces: usize) -> Vec<f64> {
     let per = level.faces.len() / base_faces.max(1);
-    if per == 0 {
+    if per == 0 || per * base_faces != level.faces.len() {
         return Vec::new();
     }
     // Every face's three edges, keyed by their vertices and sorted, so that the two faces of
@@ -110,7 +110,7 @@ pub fn strip_report(level: &TriMesh, base_faces: usize) -> StripReport {
         .collect();
     let slivers = sliver.iter().filter(|&&s| s).count();
     let slivers_in_strips = (0..level.faces.len())
-        .filter(|&f| sliver[f] && per > 0 && ratios[f / per] > STRIP_RATIO)
+        .filter(|&f| sliver[f] && per > 0 && ratios.get(f / per).is_some_and(|&r| r > STRIP_RATIO))
         .count();
     StripReport {
         patches: ratios.len(),
