@@ -997,9 +997,5 @@ pub fn choose_base<'a>(
 /// Coefficient of variation of the areas of the base patches of a level (faces 4^k·i ..
 /// 4^k·(i+1) descend from base face i).
 pub fn patch_area_cv(level: &TriMesh, base_faces: usize) -> f64 {
-    let per = level.faces.len() / base_faces.max(1);
-    let areas: Vec<f64> = (0..base_faces)
-        .map(|b| (b * per..(b + 1) * per).map(|f| level.face_area(f)).sum())
-        .collect();
-    metrics::coefficient_of_variation(&areas)
+    metrics::coefficient_of_variation(&metrics::patches::patch_areas(level, base_faces))
 }

@@ -9,7 +9,7 @@
 //! 1.55, with a 10° apex 2.62, with a 5° apex 4.81. [`StripReport`] says how many patches are
 //! strips and how many of the level's slivers they hold.
 
-use super::stats::face_angles_deg;
+use super::stats::{SLIVER_DEG, face_angles_deg};
 use crate::mesh::TriMesh;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -89,12 +89,19 @@ pub fn patch_ratios(level: &TriMesh, base_faces: usize) -> Vec<f64> {
         }
     }
     let equilateral = 12.0 * 3f64.sqrt();
+    patch_areas(level, base_faces)
+        .iter()
+        .zip(&perimeter)
+        .map(|(area, p)| p * p / (equilateral * area))
+        .collect()
+}
+
+/// The area of every base patch of `level` (`base_faces` patches; patch i is faces
+/// `per·i .. per·(i+1)`, `per` = faces / `base_faces`).
+pub fn patch_areas(level: &TriMesh, base_faces: usize) -> Vec<f64> {
+    let per = level.faces.len() / base_faces.max(1);
     (0..base_faces)
-        .into_par_iter()
-        .map(|i| {
-            let area: f64 = (i * per..(i + 1) * per).map(|f| level.face_area(f)).sum();
-            perimeter[i] * perimeter[i] / (equilateral * area)
-        })
+        .map(|b| (b * per..(b + 1) * per).map(|f| level.face_area(f)).sum())
         .collect()
 }
 
@@ -106,7 +113,7 @@ pub fn strip_report(level: &TriMesh, base_faces: usize) -> StripReport {
     let per = level.faces.len() / base_faces.max(1);
     let sliver: Vec<bool> = (0..level.faces.len())
         .into_par_iter()
-        .map(|f| face_angles_deg(level, f).iter().any(|&a| a < 5.0))
+        .map(|f| face_angles_deg(level, f).iter().any(|&a| a < SLIVER_DEG))
         .collect();
     let slivers = sliver.iter().filter(|&&s| s).count();
     let slivers_in_strips = (0..level.faces.len())

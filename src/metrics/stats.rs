@@ -37,6 +37,9 @@ pub fn face_angles_deg(mesh: &TriMesh, f: usize) -> [f64; 3] {
     ]
 }
 
+/// A face with an angle under this many degrees is a sliver (`AngleStats::below_5deg`).
+pub const SLIVER_DEG: f64 = 5.0;
+
 /// Per-triangle angle statistics. An empty mesh gives NaNs and zero counts.
 pub fn angle_stats(mesh: &TriMesh) -> AngleStats {
     let per: Vec<(f64, f64)> = (0..mesh.faces.len())
@@ -67,7 +70,7 @@ pub fn angle_stats(mesh: &TriMesh) -> AngleStats {
         min_deg: mins[0],
         p1_deg: p1,
         mean_deg: mins.iter().sum::<f64>() / n as f64,
-        below_5deg: mins.iter().filter(|&&a| a < 5.0).count(),
+        below_5deg: mins.iter().filter(|&&a| a < SLIVER_DEG).count(),
         max_deg: per.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max),
     }
 }
