@@ -317,6 +317,15 @@ fn run(cli: Cli) -> Result<()> {
             let outcome = (|| -> Result<()> {
                 check_output_ext(&output)?;
                 refuse_overwrite(&input, &output)?;
+                // Every output is checked before the work, not found unwritable after it.
+                io::check_writable(&output)?;
+                io::check_writable(&output.with_extension("param.txt"))?;
+                if let Some(report) = &common.report {
+                    io::check_writable(report)?;
+                }
+                if let Some(dir) = &hierarchy {
+                    io::check_folder_writable(dir)?;
+                }
                 let loaded = io::read_mesh(&input)?;
                 let notes = loaded.notes;
                 let (result, backend) = run_remesh(loaded.mesh, &common, notes)?;
@@ -401,6 +410,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo { out, common } => {
             std::fs::create_dir_all(&out)
                 .with_context(|| format!("cannot create {}", out.display()))?;
+            if let Some(report) = &common.report {
+                io::check_writable(report)?;
+            }
             let shape = shrinkwrap::shapes::demo_shape();
             let input = out.join("input.obj");
             io::write_mesh(&input, &shape)?;

@@ -285,6 +285,97 @@ fn garbage_and_bad_arguments_fail_with_a_message() {
     }
 }
 
+/// An output that cannot be written is refused before any work: the input here is garbage,
+/// and the error is still the output's (the input is not even read), and nothing is written.
+#[test]
+fn unwritable_outputs_are_refused_before_the_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let junk = dir.path().join("junk.obj");
+    std::fs::write(&junk, b"this is not a mesh\n").unwrap();
+    let missing = dir.path().join("missing");
+    let a_file = dir.path().join("a_file");
+    std::fs::write(&a_file, b"x").unwrap();
+    let a_folder = dir.path().join("a_folder.obj");
+    std::fs::create_dir(&a_folder).unwrap();
+    let out = dir.path().join("out.obj");
+    let cases: [(Vec<std::ffi::OsString>, &Path, &str); 4] = [
+        (
+            vec!["-o".into(), missing.join("x.obj").into()],
+            &missing,
+            "No such file",
+        ),
+        (
+            vec![
+                "-o".into(),
+                out.clone().into(),
+                "--report".into(),
+                missing.join("r.json").into(),
+            ],
+            &missing,
+            "No such file",
+        ),
+        (
+            vec![
+                "-o".into(),
+                out.clone().into(),
+                "--hierarchy".into(),
+                a_file.clone().into(),
+            ],
+            &a_file,
+            "not a folder",
+        ),
+        (
+            vec!["-o".into(), a_folder.clone().into()],
+            &a_folder,
+            "it is a folder",
+        ),
+    ];
+    for (args, named, why) in cases {
+        let before = files_in(dir.path());
+        let o = shrinkwrap()
+            .arg("remesh")
+            .arg(&junk)
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{args:?} accepted");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("cannot write") && err.contains(&*named.to_string_lossy()),
+            "{args:?}: {err}"
+        );
+        assert!(err.contains(why), "{args:?}: {err}");
+        assert!(!err.contains("junk.obj"), "the input was read first: {err}");
+        assert_eq!(files_in(dir.path()), before, "{args:?} wrote something");
+        assert!(!missing.exists());
+    }
+    // The same outputs, writable, are taken: the check leaves nothing behind.
+    let input = dir.path().join("in.obj");
+    shrinkwrap::mesh::io::write_mesh(&input, &shrinkwrap::shapes::icosphere(2)).unwrap();
+    let o = remesh(&input, &out)
+        .args(["--levels", "1", "--quiet", "--report"])
+        .arg(dir.path().join("r.json"))
+        .arg("--hierarchy")
+        .arg(dir.path().join("h"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        files_in(dir.path()),
+        [
+            "a_file",
+            "a_folder.obj",
+            "h",
+            "in.obj",
+            "junk.obj",
+            "out.obj",
+            "out.param.txt",
+            "r.json"
+        ]
+    );
+    assert_eq!(files_in(&dir.path().join("h")).len(), 3);
+}
+
 /// `--base` picks how S0 is built; the report says which, and what `auto` measured.
 #[test]
 fn base_flag_chooses_the_base_and_the_report_says_so() {

@@ -115,6 +115,75 @@ pub fn write_mesh(path: &Path, mesh: &TriMesh) -> Result<()> {
     }
 }
 
+/// The folder a file is written into ("." for a bare file name).
+fn folder_of(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// A temporary name beside `name` in `dir`, unique in this process (".NAME.PID.N.tmp").
+fn temporary_beside(dir: &Path, name: &std::ffi::OsStr) -> PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".{}.{n}.tmp", std::process::id()));
+    dir.join(tmp_name)
+}
+
+/// Create and remove a temporary file in `dir`, as [`write_atomically`] would.
+fn probe_folder(dir: &Path, name: &std::ffi::OsStr) -> std::io::Result<()> {
+    let tmp = temporary_beside(dir, name);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)?;
+    std::fs::remove_file(&tmp)
+}
+
+/// Check, before any work, that [`write_atomically`] could write `path`: `path` is not a
+/// folder, and its folder exists and takes a new file (one is created and removed at once).
+/// A run that would end in "cannot write" fails here instead, in a moment.
+pub fn check_writable(path: &Path) -> Result<()> {
+    let werr = |source| Error::Write {
+        path: path.to_path_buf(),
+        source,
+    };
+    if path.is_dir() {
+        return Err(werr(std::io::Error::other(
+            "it is a folder; give a file name",
+        )));
+    }
+    let name = path
+        .file_name()
+        .ok_or_else(|| werr(std::io::Error::other("the path names no file")))?;
+    probe_folder(&folder_of(path), name).map_err(werr)
+}
+
+/// Check, before any work, that the folder `dir` can be written into once it is created
+/// (`create_dir_all`): it is a folder if it exists, and its nearest existing ancestor takes a
+/// new file.
+pub fn check_folder_writable(dir: &Path) -> Result<()> {
+    let werr = |source| Error::Write {
+        path: dir.to_path_buf(),
+        source,
+    };
+    if dir.exists() && !dir.is_dir() {
+        return Err(werr(std::io::Error::other("it exists and is not a folder")));
+    }
+    let mut existing = dir.to_path_buf();
+    while !existing.exists() {
+        existing = match existing.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+    }
+    probe_folder(&existing, std::ffi::OsStr::new("check")).map_err(werr)
+}
+
 /// Write a file atomically: `f` writes into a temporary file in the same folder, which is
 /// renamed to `path` only when everything was written and flushed. On any error the temporary
 /// file is removed and `path` is left as it was.
@@ -122,9 +191,6 @@ pub fn write_atomically(
     path: &Path,
     f: impl FnOnce(&mut dyn std::io::Write) -> std::io::Result<()>,
 ) -> Result<()> {
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-
     let werr = |source| Error::Write {
         path: path.to_path_buf(),
         source,
@@ -132,15 +198,7 @@ pub fn write_atomically(
     let name = path
         .file_name()
         .ok_or_else(|| werr(std::io::Error::other("the path names no file")))?;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(".{}.{n}.tmp", std::process::id()));
-    let tmp = dir.join(tmp_name);
+    let tmp = temporary_beside(&folder_of(path), name);
 
     let result = (|| -> std::io::Result<()> {
         let file = std::fs::OpenOptions::new()
