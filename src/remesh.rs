@@ -677,18 +677,34 @@ pub struct BaseCandidate {
     /// Two-sided Hausdorff distance at the probe level, relative to M's diagonal (the quick
     /// vertex estimate, [`metrics::vertex_hausdorff`]).
     pub hausdorff: f64,
+    /// The Hausdorff distance the goal is judged on ([`predict_hausdorff`]: `hausdorff` halved
+    /// once per level from the probe level to the finest).
+    pub hausdorff_predicted: f64,
     /// Coefficient of variation of the base-patch areas at the probe level.
     pub patch_cv: f64,
     /// `p1_deg - 100 * bad_share`: the shape score the choice maximises.
     pub shape_score: f64,
-    /// How many of the two fidelity goals the probe level meets: Hausdorff distance at most
-    /// [`HAUSDORFF_GOAL`], patch-area CV at most [`PATCH_CV_GOAL`].
+    /// How many of the two fidelity goals the probe meets: predicted Hausdorff distance at
+    /// most [`HAUSDORFF_GOAL`], patch-area CV at most [`PATCH_CV_GOAL`].
     pub goals_met: u32,
     /// Within [`HAUSDORFF_SLACK`] of the grown base's distance (the grown base always is).
     pub eligible: bool,
     /// Among the candidates: the base chosen. For `Summary::repair_probe`: its run (with the
     /// repair after every level) is the one that went on to the finest level.
     pub chosen: bool,
+}
+
+/// The Hausdorff distance to judge the goal on for a probe `more` levels above the finest,
+/// at distance `h`: half of it per level. Where S follows M, a level halves its edges and so
+/// at least halves its distance to M (the chord error goes with the edge length at a sharp
+/// edge or corner of M, with its square on a smooth part); judged at the probe level itself,
+/// the goal refused bases that were still coarse there: a CAD cylinder (height 3, radius 1,
+/// caps fanned from one rim vertex) took a 72-face sampled base at 0.81% and a 1st-percentile
+/// angle of 6.3° at level 5 over the grown 20-face base, 1.28% from M at level 4 but 0.59%
+/// and 41.4° at level 5. A run that does not converge so, a thin part cut off, still meets
+/// the goal at the finest level or not, and then gets second opinions.
+pub fn predict_hausdorff(h: f64, more: u32) -> f64 {
+    h * 0.5f64.powi(more as i32)
 }
 
 /// A candidate base may be at most this factor farther from M (Hausdorff at the probe level)
@@ -784,6 +800,17 @@ pub struct OtherBase {
 /// that meets more of the fidelity goals (`goals_met`), then the highest `shape_score`. The
 /// winner's loop goes on from where the probe stopped.
 ///
+/// The Hausdorff goal is judged on the distance predicted for the finest level
+/// ([`predict_hausdorff`]: half the probe level's per level), not on the probe level's own,
+/// which refused bases only because they were still coarse there. Measured at level 5 against
+/// the probe level's own distance: CAD cylinders ([`crate::shapes::cad_cylinder`], 64 and 256
+/// segments, heights 1, 2, 3 and 5) at heights 2 and 3 took a 72-face sampled base (Hausdorff
+/// 0.49–0.96%, 1st-percentile angle 6.3–14.6°) and now take the grown 20-face one (0.46–0.59%,
+/// 39.6–45.1°); fandisk takes its grown 44-face base instead of the sampled one (Hausdorff
+/// 0.32% → 0.41%, 1st-percentile angle 32.5° → 31.1°); armadillo's sampled base keeps its 13
+/// intrinsic flips (faces under 5° 478 → 546, Hausdorff 0.47% → 0.50%, patch-area CV 0.28 →
+/// 0.31); the other six test meshes are byte-identical.
+///
 /// Goals before shape: with shape alone, armadillo kept its grown base (level 5: Hausdorff
 /// 1.28%, faces under 5° 143); the sampled one meets the distance goal at the probe level and
 /// now wins (0.45%, 1325 faces under 5°). No choice on the test meshes meets the shape goals
@@ -804,9 +831,10 @@ pub struct OtherBase {
 /// unflipped one's. Level 5: knight's sampled base (17 flips) 1st-percentile angle 5.8° →
 /// 7.1°, faces under 5° 861 → 580, folded edges 114 → 27, Hausdorff 0.94% → 0.98%;
 /// scorpion's grown base (66 flips) no longer needs pinning, and faces under 5° go 41610 →
-/// 26694, folded edges 8016 → 3781, Hausdorff 0.91% → 0.98%. The flipped bases of horse
-/// and armadillo are refused (patch-area CV 0.40 → 0.42; Hausdorff at the probe level 0.83%
-/// → 1.14%), and fandisk, spot and igea meet the shape goal at the probe.
+/// 26694, folded edges 8016 → 3781, Hausdorff 0.91% → 0.98%. Horse's flipped base is refused
+/// (patch-area CV 0.40 → 0.42); armadillo's was (Hausdorff at the probe level 0.83% → 1.14%,
+/// over the goal) until the goal was judged on the predicted distance (above), and fandisk,
+/// spot and igea meet the shape goal at the probe.
 ///
 /// The probes repair the finest level only (`WrapOptions::repair_every_level` off): with the
 /// repair after every level in the probes, knight's sampled base fell out of the Hausdorff
@@ -845,9 +873,10 @@ pub fn choose_base<'a>(
         let faces = level.faces.len().max(1) as f64;
         let bad_share = (angles.below_5deg + folds) as f64 / faces;
         let hausdorff = metrics::vertex_hausdorff(mesh, &reference, level);
+        let hausdorff_predicted = predict_hausdorff(hausdorff, opts.levels - probe);
         let patch_cv = patch_area_cv(level, base.faces.len());
         let goals_met =
-            u32::from(hausdorff <= HAUSDORFF_GOAL) + u32::from(patch_cv <= PATCH_CV_GOAL);
+            u32::from(hausdorff_predicted <= HAUSDORFF_GOAL) + u32::from(patch_cv <= PATCH_CV_GOAL);
         let c = BaseCandidate {
             strategy,
             base_faces: base.faces.len(),
@@ -857,6 +886,7 @@ pub fn choose_base<'a>(
             p1_deg: angles.p1_deg,
             bad_share,
             hausdorff,
+            hausdorff_predicted,
             patch_cv,
             shape_score: angles.p1_deg - 100.0 * bad_share,
             goals_met,

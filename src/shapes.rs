@@ -327,6 +327,34 @@ pub fn coil(turns: f64, around: u32, rings: u32) -> TriMesh {
     m
 }
 
+/// A cylinder as CAD programs export it: radius 1, `height`, `segments` vertices on each rim
+/// and no others, each side quad split in two, and each flat cap fanned from one rim vertex,
+/// so that its triangles are slivers down to an angle of 180° / `segments`; the sides are
+/// right triangles with legs 2 sin(π / `segments`) and `height` (at 256 segments and height 3:
+/// 1,020 faces, the caps' smallest angle 0.70°, the sides' 0.47°).
+pub fn cad_cylinder(segments: u32, height: f64) -> TriMesh {
+    assert!(segments >= 3, "cad_cylinder: at least 3 segments");
+    let n = segments;
+    let mut positions = Vec::with_capacity(2 * n as usize);
+    for z in [0.0, height] {
+        for i in 0..n {
+            let (s, c) = (2.0 * PI * f64::from(i) / f64::from(n)).sin_cos();
+            positions.push(DVec3::new(c, s, z));
+        }
+    }
+    let mut faces = Vec::with_capacity(4 * n as usize - 4);
+    for i in 0..n {
+        let j = (i + 1) % n;
+        faces.push([i, j, n + j]);
+        faces.push([i, n + j, n + i]);
+    }
+    for i in 1..n - 1 {
+        faces.push([0, i + 1, i]);
+        faces.push([n, n + i, n + i + 1]);
+    }
+    TriMesh::new(positions, faces)
+}
+
 /// Area-weighted centroid of the surface.
 pub fn surface_centroid(mesh: &TriMesh) -> DVec3 {
     let mut sum = DVec3::ZERO;

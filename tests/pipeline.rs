@@ -225,6 +225,42 @@ fn hierarchy_invariants_on_generated_shapes() {
     }
 }
 
+/// A CAD cylinder (caps fanned from a rim vertex into slivers) meets every goal at level 5:
+/// the base choice judges the Hausdorff goal on the distance predicted for the finest level
+/// (`remesh::predict_hausdorff`), so the grown base, still 1.3% from M at the probe level,
+/// is not refused for a worse-shaped sampled one (which gave a 1st-percentile angle of 6.3°
+/// and 10 faces under 5° here when the goal was judged at the probe level itself).
+#[test]
+fn cad_cylinder_meets_every_goal() {
+    let mesh = shapes::cad_cylinder(256, 3.0);
+    assert_eq!(mesh.faces.len(), 1020);
+    let r = run(mesh, 5);
+    check_hierarchy("cad cylinder", &r);
+    let s = &r.summary;
+    let d = s.distances.expect("distances measured");
+    assert!(d.hausdorff <= 0.01, "Hausdorff {}", d.hausdorff);
+    assert!(d.rms <= 0.001, "RMS {}", d.rms);
+    assert!(
+        s.angles.p1_deg >= 20.0,
+        "1st-percentile angle {}",
+        s.angles.p1_deg
+    );
+    assert_eq!(s.angles.below_5deg, 0);
+    assert_eq!(s.folded_edges, 0);
+    assert!(s.patch_area_cv <= 0.35, "patch-area CV {}", s.patch_area_cv);
+    let chosen = s
+        .base_candidates
+        .iter()
+        .find(|c| c.chosen)
+        .expect("a base chosen");
+    assert!(
+        chosen.hausdorff > 0.01 && chosen.hausdorff_predicted <= 0.01,
+        "the chosen base was {:.2}% from M at the probe level, predicted {:.2}%",
+        100.0 * chosen.hausdorff,
+        100.0 * chosen.hausdorff_predicted
+    );
+}
+
 /// Random shapes, each turned, scaled (1e-3 to 1e3), moved and with its vertices renumbered,
 /// keep every invariant: bumpy and dented spheres, thin ellipsoids and twisted bent bars. (A
 /// longer run of the same kind, 200 shapes at level 3, found no error; the one input that
@@ -399,8 +435,16 @@ fn check_base_choice(
         );
         assert!((x.shape_score - (x.p1_deg - 100.0 * x.bad_share)).abs() < 1e-12);
         assert!(x.patch_cv > 0.0 && x.patch_cv.is_finite(), "{name}");
-        let goals =
-            u32::from(x.hausdorff <= HAUSDORFF_GOAL) + u32::from(x.patch_cv <= PATCH_CV_GOAL);
+        // The Hausdorff goal is judged on the distance predicted for the finest level: half
+        // the probe level's per level between them.
+        let more = s.levels - x.probe_level;
+        assert_eq!(
+            x.hausdorff_predicted,
+            x.hausdorff / f64::from(1u32 << more),
+            "{name}"
+        );
+        let goals = u32::from(x.hausdorff_predicted <= HAUSDORFF_GOAL)
+            + u32::from(x.patch_cv <= PATCH_CV_GOAL);
         assert_eq!(x.goals_met, goals, "{name}");
     }
     let key = |x: &shrinkwrap::remesh::BaseCandidate| (x.goals_met, x.shape_score);
@@ -460,7 +504,13 @@ fn check_base_choice(
         ),
         "{name}"
     );
-    let goals = u32::from(r.hausdorff <= HAUSDORFF_GOAL) + u32::from(r.patch_cv <= PATCH_CV_GOAL);
+    assert_eq!(
+        r.hausdorff_predicted,
+        r.hausdorff / f64::from(1u32 << (s.levels - r.probe_level)),
+        "{name}"
+    );
+    let goals =
+        u32::from(r.hausdorff_predicted <= HAUSDORFF_GOAL) + u32::from(r.patch_cv <= PATCH_CV_GOAL);
     assert_eq!(r.goals_met, goals, "{name}");
     assert_eq!(
         s.repair_every_level,

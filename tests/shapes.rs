@@ -5,8 +5,8 @@ use rayon::prelude::*;
 use shrinkwrap::TriMesh;
 use shrinkwrap::metrics::angle_stats;
 use shrinkwrap::shapes::{
-    coil, demo_shape, ellipsoid, icosahedron, icosphere, is_star_shaped_from, max_radial_crossings,
-    surface_centroid,
+    cad_cylinder, coil, demo_shape, ellipsoid, icosahedron, icosphere, is_star_shaped_from,
+    max_radial_crossings, surface_centroid,
 };
 use std::collections::HashMap;
 
@@ -328,5 +328,37 @@ fn coil_is_closed_genus0_outward_not_star_shaped_and_does_not_self_intersect() {
         }
         let hits = self_intersections(&m);
         assert!(hits.is_empty(), "{name}: {} intersecting pairs", hits.len());
+    }
+}
+
+/// The CAD cylinder is closed, genus 0 and outward, its smallest angle is the one its cap fans
+/// or its sides give, and it encloses the prism's volume (the rim polygon's area × height).
+#[test]
+fn cad_cylinder_is_closed_outward_with_sliver_caps() {
+    for (segments, height) in [(256, 3.0), (7, 0.5)] {
+        let m = cad_cylinder(segments, height);
+        let name = format!("cad cylinder {segments}");
+        assert_eq!(m.faces.len(), 4 * segments as usize - 4, "{name}");
+        check_closed_genus0_outward(&name, &m);
+        // The cap's fan has the inscribed angle π / n at the rim vertex it starts from; the
+        // sides are right triangles with legs 2 sin(π / n) and the height.
+        let n = f64::from(segments);
+        let cap = 180.0 / n;
+        let side = (2.0 * (std::f64::consts::PI / n).sin() / height)
+            .atan()
+            .to_degrees();
+        let smallest = angle_stats(&m).min_deg;
+        assert!(
+            (smallest - cap.min(side)).abs() < 1e-6,
+            "{name}: smallest angle {smallest}, expected {}",
+            cap.min(side)
+        );
+        let polygon = 0.5 * segments as f64 * (2.0 * std::f64::consts::PI / segments as f64).sin();
+        assert!(
+            (m.signed_volume() - polygon * height).abs() < 1e-9 * polygon * height,
+            "{name}: volume {} against {}",
+            m.signed_volume(),
+            polygon * height
+        );
     }
 }
