@@ -701,8 +701,8 @@ pub struct BaseCandidate {
 /// the goal refused bases that were still coarse there: a CAD cylinder (height 3, radius 1,
 /// caps fanned from one rim vertex) took a 72-face sampled base at 0.81% and a 1st-percentile
 /// angle of 6.3° at level 5 over the grown 20-face base, 1.28% from M at level 4 but 0.59%
-/// and 41.4° at level 5. A run that does not converge so, a thin part cut off, still meets
-/// the goal at the finest level or not, and then gets second opinions.
+/// and 41.4° at level 5. A run that converges more slowly (a thin part cut off) is caught at
+/// the finest level, where a missed goal gets second opinions.
 pub fn predict_hausdorff(h: f64, more: u32) -> f64 {
     h * 0.5f64.powi(more as i32)
 }
@@ -807,9 +807,11 @@ pub struct OtherBase {
 /// segments, heights 1, 2, 3 and 5) at heights 2 and 3 took a 72-face sampled base (Hausdorff
 /// 0.49–0.96%, 1st-percentile angle 6.3–14.6°) and now take the grown 20-face one (0.46–0.59%,
 /// 39.6–45.1°); fandisk takes its grown 44-face base instead of the sampled one (Hausdorff
-/// 0.32% → 0.41%, 1st-percentile angle 32.5° → 31.1°); armadillo's sampled base keeps its 13
-/// intrinsic flips (faces under 5° 478 → 546, Hausdorff 0.47% → 0.50%, patch-area CV 0.28 →
-/// 0.31); the other six test meshes are byte-identical.
+/// 0.32% → 0.41%, 1st-percentile angle 32.5° → 31.1°); armadillo's sampled base takes the 13
+/// intrinsic flips it was refused (faces under 5° 478 → 546, Hausdorff 0.47% → 0.50%,
+/// patch-area CV 0.28 → 0.31); the other six test meshes are byte-identical. At level 6 the
+/// prediction is a quarter of the probe's distance, and armadillo takes its grown 24-face base
+/// (0.71%, faces under 5° 2151 → 27, with 98,304 faces instead of 294,912).
 ///
 /// Goals before shape: with shape alone, armadillo kept its grown base (level 5: Hausdorff
 /// 1.28%, faces under 5° 143); the sampled one meets the distance goal at the probe level and
