@@ -319,7 +319,7 @@ fn run(cli: Cli) -> Result<()> {
                 refuse_overwrite(&input, &output)?;
                 // Every output is checked before the work, not found unwritable after it.
                 io::check_writable(&output)?;
-                io::check_writable(&output.with_extension("param.txt"))?;
+                io::check_writable(&param_path(&output))?;
                 if let Some(report) = &common.report {
                     io::check_writable(report)?;
                 }
@@ -871,6 +871,11 @@ fn write_param(path: &Path, result: &Remeshed) -> Result<()> {
     Ok(())
 }
 
+/// Where `remesh` writes the parameterization of OUT.obj: OUT.param.txt.
+fn param_path(output: &Path) -> PathBuf {
+    output.with_extension("param.txt")
+}
+
 fn write_outputs(
     result: &Remeshed,
     backend: &BackendReport,
@@ -887,8 +892,7 @@ fn write_outputs(
         write_param(&dir.join("param.txt"), result)?;
     }
     io::write_mesh(output, result.finest())?;
-    let param_path = output.with_extension("param.txt");
-    write_param(&param_path, result)?;
+    write_param(&param_path(output), result)?;
     if let Some(report) = report {
         let json = serde_json::json!({
             "input": input.display().to_string(),

@@ -697,12 +697,9 @@ pub struct BaseCandidate {
 /// The Hausdorff distance to judge the goal on for a probe `more` levels above the finest,
 /// at distance `h`: half of it per level. Where S follows M, a level halves its edges and so
 /// at least halves its distance to M (the chord error goes with the edge length at a sharp
-/// edge or corner of M, with its square on a smooth part); judged at the probe level itself,
-/// the goal refused bases that were still coarse there: a CAD cylinder (height 3, radius 1,
-/// caps fanned from one rim vertex) took a 72-face sampled base at 0.81% and a 1st-percentile
-/// angle of 6.3° at level 5 over the grown 20-face base, 1.28% from M at level 4 but 0.59%
-/// and 41.4° at level 5. A run that converges more slowly (a thin part cut off) is caught at
-/// the finest level, where a missed goal gets second opinions.
+/// edge or corner of M, with its square on a smooth part). A run that converges more slowly
+/// (a thin part cut off) is caught at the finest level, where a missed goal gets second
+/// opinions. What it changed is measured at [`choose_base`].
 pub fn predict_hausdorff(h: f64, more: u32) -> f64 {
     h * 0.5f64.powi(more as i32)
 }

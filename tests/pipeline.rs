@@ -404,6 +404,20 @@ fn every_base_strategy_keeps_the_invariants() {
     );
 }
 
+/// A probed candidate's `goals_met`: the Hausdorff goal judged on the distance predicted for
+/// the finest level (half the probe level's per level between them), and the patch-area goal.
+fn check_goals_met(name: &str, x: &shrinkwrap::remesh::BaseCandidate, levels: u32) {
+    use shrinkwrap::remesh::{HAUSDORFF_GOAL, PATCH_CV_GOAL};
+    assert_eq!(
+        x.hausdorff_predicted,
+        x.hausdorff / f64::from(1u32 << (levels - x.probe_level)),
+        "{name}"
+    );
+    let goals =
+        u32::from(x.hausdorff_predicted <= HAUSDORFF_GOAL) + u32::from(x.patch_cv <= PATCH_CV_GOAL);
+    assert_eq!(x.goals_met, goals, "{name}");
+}
+
 /// The rule of `--base auto`, checked on what a run reports: the grown and the sampled
 /// candidate, and a pinned probe of the winner exactly when the winner missed the patch-area
 /// goal; eligibility, goals and scores as documented; the chosen one the best by that rule.
@@ -412,7 +426,7 @@ fn check_base_choice(
     name: &str,
     s: &shrinkwrap::remesh::Summary,
 ) -> shrinkwrap::remesh::BaseCandidate {
-    use shrinkwrap::remesh::{HAUSDORFF_GOAL, HAUSDORFF_SLACK, PATCH_CV_GOAL};
+    use shrinkwrap::remesh::{HAUSDORFF_SLACK, PATCH_CV_GOAL};
     let c = &s.base_candidates;
     assert!(
         c.len() == 2 || c.len() == 3,
@@ -435,17 +449,7 @@ fn check_base_choice(
         );
         assert!((x.shape_score - (x.p1_deg - 100.0 * x.bad_share)).abs() < 1e-12);
         assert!(x.patch_cv > 0.0 && x.patch_cv.is_finite(), "{name}");
-        // The Hausdorff goal is judged on the distance predicted for the finest level: half
-        // the probe level's per level between them.
-        let more = s.levels - x.probe_level;
-        assert_eq!(
-            x.hausdorff_predicted,
-            x.hausdorff / f64::from(1u32 << more),
-            "{name}"
-        );
-        let goals = u32::from(x.hausdorff_predicted <= HAUSDORFF_GOAL)
-            + u32::from(x.patch_cv <= PATCH_CV_GOAL);
-        assert_eq!(x.goals_met, goals, "{name}");
+        check_goals_met(name, x, s.levels);
     }
     let key = |x: &shrinkwrap::remesh::BaseCandidate| (x.goals_met, x.shape_score);
     let first = if c[1].eligible && key(&c[1]) > key(&c[0]) {
@@ -504,14 +508,7 @@ fn check_base_choice(
         ),
         "{name}"
     );
-    assert_eq!(
-        r.hausdorff_predicted,
-        r.hausdorff / f64::from(1u32 << (s.levels - r.probe_level)),
-        "{name}"
-    );
-    let goals =
-        u32::from(r.hausdorff_predicted <= HAUSDORFF_GOAL) + u32::from(r.patch_cv <= PATCH_CV_GOAL);
-    assert_eq!(r.goals_met, goals, "{name}");
+    check_goals_met(name, r, s.levels);
     assert_eq!(
         s.repair_every_level,
         r.goals_met >= expected.goals_met,

@@ -176,10 +176,7 @@ pub fn check_folder_writable(dir: &Path) -> Result<()> {
     }
     let mut existing = dir.to_path_buf();
     while !existing.exists() {
-        existing = match existing.parent() {
-            Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
+        existing = folder_of(&existing);
     }
     probe_folder(&existing, std::ffi::OsStr::new("check")).map_err(werr)
 }
