@@ -1311,6 +1311,17 @@ fn move_keeps_fan<const FACING: bool>(
 /// [`vertex_energy`]); above any shape energy of faces that are not.
 const TANGLE: f32 = 1e20;
 
+/// The farthest a move of [`optimize_sphere`] may take a vertex on M, in mean lengths of its
+/// edges. Its candidates are short steps on the sphere, but where F compresses a part of M
+/// into a small region of the sphere, a short step can land far away on M, and the vertex's
+/// faces then bridge M: on scorpion_low_resolution.obj (odedstein/meshes) at level 5, one
+/// vertex of the finest level's repair jumped 0.46 where its edges were 0.06 long, and S5's
+/// faces there were 1.38% of the diagonal from the input, over the goal (0.82% with the
+/// limit). All such jumps there were untangling moves (see [`MoveRules::fix_folds`]). A limit
+/// of 1 took the coil from 1.33% to 1.60%; 2 changes only knight and scorpion of the test
+/// meshes, and little (faces under 5° 553 → 545; Hausdorff 0.77% → 0.79%).
+const MAX_JUMP: f32 = 2.0;
+
 /// Folded edges (unit normals at dot < -1/2) among the edges of the faces around vertex `v`
 /// when it sits at `p`: its own edges and the far edges of its fan.
 fn local_folds(
@@ -1468,10 +1479,11 @@ struct MoveRules {
 /// moves of its pre-image — six directions and the weighted umbrella target — evaluates them
 /// through F, and keeps the one that most improves the shape of its faces on M. Colour classes
 /// are processed in turn (Jacobi inside a class, so it maps to one dispatch per class), and
-/// a vertex's step shrinks when nothing improves. Moves are exact points of M; they do not
-/// turn a face over in the tangent plane (see [`vertex_energy`]) or add a folded edge
-/// ([`local_folds`]), and with `fix_folds` a move that removes a folded edge is taken even
-/// when it costs shape. Returns the number of accepted moves.
+/// a vertex's step shrinks when nothing improves. Moves are exact points of M, at most
+/// [`MAX_JUMP`] mean edge lengths from where the vertex was; they do not turn a face over in
+/// the tangent plane (see [`vertex_energy`]) or add a folded edge ([`local_folds`]), and with
+/// `fix_folds` a move that removes a folded edge is taken even when it costs shape. Returns
+/// the number of accepted moves.
 fn optimize_sphere(
     kernels: &dyn Kernels,
     surfaces: &Surfaces,
@@ -1602,6 +1614,12 @@ fn optimize_sphere(
                     let check = FoldCheck::new(v, topo, fan, points);
                     let folds0 = check.count(pos(here), points);
                     let longest0 = (e0 >= TANGLE).then(|| longest_edge(pos(here), ring, points));
+                    let mean_edge = ring
+                        .iter()
+                        .map(|&j| (pos(&points[j as usize]) - pos(here)).length())
+                        .sum::<f32>()
+                        / ring.len().max(1) as f32;
+                    let reach = MAX_JUMP * mean_edge;
                     // A candidate is taken if it lowers the energy without adding a folded
                     // edge, or (on the finest level) if it removes one without turning a face
                     // over; fewer folds first, then lower energy. Untangling may not stretch
@@ -1610,7 +1628,7 @@ fn optimize_sphere(
                     let mut better: Vec<(usize, f32, usize)> = (0..=DIRS)
                         .filter_map(|k| {
                             let c = &evals[i * (DIRS + 1) + k];
-                            if c.hit == 0 {
+                            if c.hit == 0 || (pos(c) - pos(here)).length() > reach {
                                 return None;
                             }
                             let e = vertex_energy(pos(c), n, &fan[lo..hi], ring, points, target)
@@ -1737,4 +1755,97 @@ fn repair_mask(level: &Level, min_deg: f32) -> Vec<bool> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernels::{CpuKernels, NO_FACE};
+    use crate::shapes::icosphere;
+    use glam::DQuat;
+
+    /// M: a unit sphere with a cone of `height` over the cap of angle `cap` about +z, with the
+    /// radial sphere map, so that the cone's whole side lies in that small cap of the sphere.
+    /// S: an icosphere with `subdivisions`, turned, its vertices placed on M through F.
+    fn cone_and_level(cap: f64, height: f64, subdivisions: u32) -> (Surfaces, Level) {
+        let sphere = icosphere(5);
+        let lift = |s: DVec3| 1.0 + height * (1.0 - s.z.clamp(-1.0, 1.0).acos() / cap).max(0.0);
+        let m = TriMesh::new(
+            sphere.positions.iter().map(|&s| s * lift(s)).collect(),
+            sphere.faces.clone(),
+        );
+        let surfaces = Surfaces::new(&m, &sphere.positions);
+        let s = icosphere(subdivisions);
+        let turn =
+            DQuat::from_rotation_arc(s.positions[0], DVec3::new(0.31, 0.17, 0.93).normalize());
+        let pre: Vec<Vec4> = s
+            .positions
+            .iter()
+            .map(|&p| v4((turn * p).as_vec3()))
+            .collect();
+        let points = eval(&surfaces, &pre);
+        (surfaces, Level::new(s.faces.clone(), points, pre))
+    }
+
+    fn eval(surfaces: &Surfaces, pre: &[Vec4]) -> Vec<SurfacePoint> {
+        let queries: Vec<Vec4> = pre.iter().map(|&p| hinted(v3(p), NO_FACE)).collect();
+        CpuKernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface)
+    }
+
+    /// Untangling a fan on a part of M that F compresses: each vertex of S in turn is pulled
+    /// across each of its neighbours on the sphere, and one sweep of the repair on that vertex
+    /// alone must untangle it without taking it farther than [`MAX_JUMP`] mean edge lengths.
+    /// Without the limit, moves on the narrowest cone went up to 5.4 mean edge lengths.
+    #[test]
+    fn untangling_does_not_jump_along_a_compressed_part_of_m() {
+        for (cap, height, subdivisions) in [(0.15, 20.0, 3), (0.3, 12.0, 2)] {
+            let (surfaces, level) = cone_and_level(cap, height, subdivisions);
+            let n = level.points.len();
+            let (mut tangled, mut untangled) = (0, 0);
+            for v in 0..n {
+                for &j in level.topo.neighbours(v) {
+                    let (sv, sj) = (v3(level.pre[v]), v3(level.pre[j as usize]));
+                    let mut pre = level.pre.clone();
+                    pre[v] = v4((sj + 0.3 * (sj - sv)).normalize());
+                    let mut points = level.points.clone();
+                    points[v] = eval(&surfaces, &pre[v..=v])[0];
+                    let mut one = Level::new(level.faces.clone(), points, pre);
+                    let ring = one.topo.neighbours(v);
+                    let here = pos(&one.points[v]);
+                    let mean = ring
+                        .iter()
+                        .map(|&j| (pos(&one.points[j as usize]) - here).length())
+                        .sum::<f32>()
+                        / ring.len() as f32;
+                    let folds = |one: &Level| {
+                        FoldCheck::new(v, &one.topo, &one.fan, &one.points)
+                            .count(pos(&one.points[v]), &one.points)
+                    };
+                    let before = folds(&one);
+                    if before == 0 {
+                        continue;
+                    }
+                    tangled += 1;
+                    let only: Vec<bool> = (0..n).map(|u| u == v).collect();
+                    let rules = MoveRules {
+                        tether: 0.0,
+                        fidelity: None,
+                        fix_folds: true,
+                    };
+                    optimize_sphere(&CpuKernels, &surfaces, &mut one, 1, Some(&only), rules);
+                    let jump = (pos(&one.points[v]) - here).length() / mean;
+                    assert!(
+                        jump <= MAX_JUMP,
+                        "cone {cap} rad, height {height}: vertex {v} pulled across {j} moved {jump:.2} mean edge lengths"
+                    );
+                    untangled += usize::from(folds(&one) < before);
+                }
+            }
+            eprintln!(
+                "cone {cap} rad, height {height}: {untangled} of {tangled} tangled fans untangled"
+            );
+            assert!(tangled >= 3 * n, "{tangled} of {n}");
+            assert!(untangled * 100 >= tangled * 95, "{untangled} of {tangled}");
+        }
+    }
 }
