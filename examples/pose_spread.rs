@@ -3,10 +3,16 @@
 //! renumbers its vertices, shuffles its faces and rotates their corners; the shape is the
 //! same, the floating-point input is not.
 //!
-//! `cargo run --release --example pose_spread -- MESH [POSES] [LEVELS]` (defaults 4 and 5).
+//! `cargo run --release --example pose_spread -- MESH [POSES] [LEVELS] [OUTDIR]` (defaults 4
+//! and 5). With OUTDIR, each pose's input and result are written there as `pose_K.obj` and
+//! `pose_K_out.obj`, so that a pose can be looked at or run again with the binary.
 
 use glam::{DQuat, DVec3};
-use shrinkwrap::{Options, TriMesh, kernels::CpuKernels, mesh::io::read_mesh};
+use shrinkwrap::{
+    Options, TriMesh,
+    kernels::CpuKernels,
+    mesh::io::{read_mesh, write_mesh},
+};
 
 /// splitmix64, as the binary's `--shuffle`: uniform in [0, 1).
 fn unit(state: &mut u64) -> f64 {
@@ -58,14 +64,14 @@ fn pose(mesh: &TriMesh, seed: u64) -> TriMesh {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let Some(path) = args.get(1) else {
-        eprintln!("usage: pose_spread MESH [POSES] [LEVELS]");
+        eprintln!("usage: pose_spread MESH [POSES] [LEVELS] [OUTDIR]");
         std::process::exit(2);
     };
     let count = |i: usize, default: u64| match args.get(i).map(|a| a.parse::<u64>()) {
         None => default,
         Some(Ok(n)) => n,
         Some(Err(_)) => {
-            eprintln!("usage: pose_spread MESH [POSES] [LEVELS] (counts)");
+            eprintln!("usage: pose_spread MESH [POSES] [LEVELS] [OUTDIR] (counts)");
             std::process::exit(2);
         }
     };
@@ -77,13 +83,31 @@ fn main() {
             std::process::exit(1);
         }
     };
+    let out = args.get(4).map(std::path::PathBuf::from);
+    if let Some(dir) = &out
+        && let Err(e) = std::fs::create_dir_all(dir)
+    {
+        eprintln!("{}: {e}", dir.display());
+        std::process::exit(1);
+    }
+    let write = |name: String, mesh: &TriMesh| {
+        if let Some(dir) = &out
+            && let Err(e) = write_mesh(&dir.join(&name), mesh)
+        {
+            eprintln!("{name}: {e}");
+            std::process::exit(1);
+        }
+    };
     let mut opts = Options::default();
     opts.wrap.levels = levels;
     for seed in 0..poses {
         let t = std::time::Instant::now();
-        match shrinkwrap::remesh(pose(&mesh, seed), &opts, &CpuKernels, &|_, _, _| {}) {
+        let posed = pose(&mesh, seed);
+        write(format!("pose_{seed}.obj"), &posed);
+        match shrinkwrap::remesh(posed, &opts, &CpuKernels, &|_, _, _| {}) {
             Err(e) => println!("{path} pose {seed}: error: {e}"),
             Ok(r) => {
+                write(format!("pose_{seed}_out.obj"), r.finest());
                 let s = &r.summary;
                 let d = s.distances.as_ref().expect("measured");
                 let kept = s.second_opinions.iter().find(|f| f.kept);
