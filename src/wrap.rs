@@ -1311,15 +1311,19 @@ fn move_keeps_fan<const FACING: bool>(
 /// [`vertex_energy`]); above any shape energy of faces that are not.
 const TANGLE: f32 = 1e20;
 
-/// The farthest a move of [`optimize_sphere`] may take a vertex on M, in mean lengths of its
-/// edges. Its candidates are short steps on the sphere, but where F compresses a part of M
-/// into a small region of the sphere, a short step can land far away on M, and the vertex's
-/// faces then bridge M: on scorpion_low_resolution.obj (odedstein/meshes) at level 5, one
-/// vertex of the finest level's repair jumped 0.46 where its edges were 0.06 long, and S5's
-/// faces there were 1.38% of the diagonal from the input, over the goal (0.82% with the
-/// limit). All such jumps there were untangling moves (see [`MoveRules::fix_folds`]). A limit
-/// of 1 took the coil from 1.33% to 1.60%; 2 changes only knight and scorpion of the test
-/// meshes, and little (faces under 5° 553 → 545; Hausdorff 0.77% → 0.79%).
+/// The farthest a move of [`optimize_sphere`] or a snap ([`snap`]) may take a vertex on M, in
+/// mean lengths of its edges. The repair's candidates are short steps on the sphere, but
+/// where F compresses a part of M into a small region of the sphere, a short step can land
+/// far away on M, and the vertex's faces then bridge M: on scorpion_low_resolution.obj
+/// (odedstein/meshes) at level 5, one vertex of the finest level's repair jumped 0.46 where
+/// its edges were 0.06 long, and S5's faces there were 1.38% of the diagonal from the input,
+/// over the goal (0.82% with the limit). All such jumps there were untangling moves (see
+/// [`MoveRules::fix_folds`]). A snap moves a corner of the face of S that owns an uncovered
+/// vertex of M onto it, and that face can lie across a gap of M: on the coil of the stress
+/// shapes one corner went 0.55 where its edges were 0.035 long, across the gap between two
+/// turns (1.33% → 0.76% with the limit). A limit of 1 took the coil from 1.33% to 1.60%
+/// (repair only); with 2, of the test meshes only knight and scorpion change, and little
+/// (knight's faces under 5° 553 → 545; scorpion's Hausdorff 0.77% → 0.76%).
 const MAX_JUMP: f32 = 2.0;
 
 /// Folded edges (unit normals at dot < -1/2) among the edges of the faces around vertex `v`
@@ -1388,6 +1392,14 @@ impl<'a> FoldCheck<'a> {
         }
         folds
     }
+}
+
+/// The mean length of the edges from a vertex at `p` to its `ring`.
+fn mean_edge(p: Vec3, ring: &[u32], points: &[SurfacePoint]) -> f32 {
+    ring.iter()
+        .map(|&j| (pos(&points[j as usize]) - p).length())
+        .sum::<f32>()
+        / ring.len().max(1) as f32
 }
 
 /// Longest edge from a vertex at `p` to its ring.
@@ -1614,12 +1626,7 @@ fn optimize_sphere(
                     let check = FoldCheck::new(v, topo, fan, points);
                     let folds0 = check.count(pos(here), points);
                     let longest0 = (e0 >= TANGLE).then(|| longest_edge(pos(here), ring, points));
-                    let mean_edge = ring
-                        .iter()
-                        .map(|&j| (pos(&points[j as usize]) - pos(here)).length())
-                        .sum::<f32>()
-                        / ring.len().max(1) as f32;
-                    let reach = MAX_JUMP * mean_edge;
+                    let reach = MAX_JUMP * mean_edge(pos(here), ring, points);
                     // A candidate is taken if it lowers the energy without adding a folded
                     // edge, or (on the finest level) if it removes one without turning a face
                     // over; fewer folds first, then lower energy. Untangling may not stretch

@@ -1018,6 +1018,36 @@ fn snapping_puts_vertices_on_the_corners_of_a_cube() {
     assert!(b.folded_edges <= a.folded_edges);
 }
 
+/// The coil of the README's stress shapes (3 turns of a thin tube): a snap once pulled a
+/// corner of S5 across the gap between two turns, 0.55 of a unit where its edges were 0.035
+/// long, and S5's faces there were 1.33% of the diagonal from M. A snap may move a vertex at
+/// most `wrap::MAX_JUMP` mean edge lengths; the snap still acts there.
+#[test]
+fn snapping_does_not_bridge_the_turns_of_a_coil() {
+    let coil = shapes::coil(3.0, 24, 380);
+    let mut opts = Options::default();
+    opts.wrap.levels = 5;
+    // Its patch-area CV misses the goal (long strips wind along the tube), which would
+    // finish other bases too; the chosen base is what this test is about.
+    opts.skip_second_opinions = true;
+    let r = shrinkwrap::remesh(coil, &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+    check_hierarchy("coil", &r);
+    let d = r.summary.distances.as_ref().unwrap();
+    let snapped = r.hierarchy.stats.last().unwrap().snapped;
+    eprintln!(
+        "coil level 5: S5 to M {:.3}%, M to S5 {:.3}%, {snapped} snapped",
+        100.0 * d.hausdorff_cand_to_ref,
+        100.0 * d.hausdorff_ref_to_cand
+    );
+    assert!(
+        d.hausdorff_cand_to_ref < 0.01,
+        "S5 to M {}",
+        d.hausdorff_cand_to_ref
+    );
+    assert!(d.hausdorff < 0.01, "Hausdorff {}", d.hausdorff);
+    assert!(snapped > 0);
+}
+
 /// `WrapOptions::pin_base`: the vertices of S0 stay where the base stage put them on every
 /// level, the surface-domain levels and the repair included.
 #[test]

@@ -7,7 +7,8 @@
 //!
 //! After the finest level's repair, every vertex of M farther than the coverage bound from
 //! the face of S that owns it is taken in order of that distance, and the corner of that face
-//! whose fan keeps the largest smallest angle is moved onto it, where the move keeps the fan
+//! whose fan keeps the largest smallest angle is moved onto it, where the move is at most
+//! `MAX_JUMP` mean edge lengths long (the face can lie across a gap of M), keeps the fan
 //! positive on the sphere and passes the coverage bound (see `coverage_move`). A vertex of S
 //! snaps at most once. The 2-rings of the snapped vertices are then repaired around them
 //! (`optimize_sphere`, the snapped vertices held), and each connected part of those regions
@@ -17,8 +18,8 @@
 //! vertices of M still uncovered without the vertices of S whose snap was put back.
 
 use super::{
-    Level, MoveRules, Reassigned, Surfaces, by_face, coverage_move, local_folds, locate,
-    move_keeps_fan, optimize_sphere, owner_errors, pos, v3,
+    Level, MAX_JUMP, MoveRules, Reassigned, Surfaces, by_face, coverage_move, local_folds, locate,
+    mean_edge, move_keeps_fan, optimize_sphere, owner_errors, pos, v3,
 };
 use crate::kernels::{Kernels, NO_FACE, SurfacePoint};
 use glam::Vec3;
@@ -137,9 +138,12 @@ fn round(
         let target = (&to, v3(to_pre));
         for &v in &level.faces[f as usize] {
             let v = v as usize;
+            let here = pos(&level.points[v]);
             if snapped[v]
                 || level.held[v]
                 || refused[v]
+                || (pos(&to) - here).length()
+                    > MAX_JUMP * mean_edge(here, level.topo.neighbours(v), &level.points)
                 || !move_keeps_fan::<false>(
                     surfaces,
                     level,
