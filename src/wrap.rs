@@ -1794,6 +1794,7 @@ mod tests {
         (surfaces, Level::new(s.faces.clone(), points, pre))
     }
 
+    /// F at the sphere points `pre`: their points on M.
     fn eval(surfaces: &Surfaces, pre: &[Vec4]) -> Vec<SurfacePoint> {
         let queries: Vec<Vec4> = pre.iter().map(|&p| hinted(v3(p), NO_FACE)).collect();
         CpuKernels.sphere_eval(&queries, &surfaces.sphere_bvh, &surfaces.surface)
