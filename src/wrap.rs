@@ -1394,12 +1394,15 @@ impl<'a> FoldCheck<'a> {
     }
 }
 
-/// The mean length of the edges from a vertex at `p` to its `ring`.
-fn mean_edge(p: Vec3, ring: &[u32], points: &[SurfacePoint]) -> f32 {
-    ring.iter()
-        .map(|&j| (pos(&points[j as usize]) - p).length())
-        .sum::<f32>()
-        / ring.len().max(1) as f32
+/// How far a move may take a vertex at `p` with `ring` on M: [`MAX_JUMP`] times the mean
+/// length of its edges.
+fn reach(p: Vec3, ring: &[u32], points: &[SurfacePoint]) -> f32 {
+    MAX_JUMP
+        * (ring
+            .iter()
+            .map(|&j| (pos(&points[j as usize]) - p).length())
+            .sum::<f32>()
+            / ring.len().max(1) as f32)
 }
 
 /// Longest edge from a vertex at `p` to its ring.
@@ -1626,7 +1629,7 @@ fn optimize_sphere(
                     let check = FoldCheck::new(v, topo, fan, points);
                     let folds0 = check.count(pos(here), points);
                     let longest0 = (e0 >= TANGLE).then(|| longest_edge(pos(here), ring, points));
-                    let reach = MAX_JUMP * mean_edge(pos(here), ring, points);
+                    let reach = reach(pos(here), ring, points);
                     // A candidate is taken if it lowers the energy without adding a folded
                     // edge, or (on the finest level) if it removes one without turning a face
                     // over; fewer folds first, then lower energy. Untangling may not stretch

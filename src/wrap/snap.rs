@@ -18,8 +18,8 @@
 //! vertices of M still uncovered without the vertices of S whose snap was put back.
 
 use super::{
-    Level, MAX_JUMP, MoveRules, Reassigned, Surfaces, by_face, coverage_move, local_folds, locate,
-    mean_edge, move_keeps_fan, optimize_sphere, owner_errors, pos, v3,
+    Level, MoveRules, Reassigned, Surfaces, by_face, coverage_move, local_folds, locate,
+    move_keeps_fan, optimize_sphere, owner_errors, pos, reach, v3,
 };
 use crate::kernels::{Kernels, NO_FACE, SurfacePoint};
 use glam::Vec3;
@@ -142,8 +142,7 @@ fn round(
             if snapped[v]
                 || level.held[v]
                 || refused[v]
-                || (pos(&to) - here).length()
-                    > MAX_JUMP * mean_edge(here, level.topo.neighbours(v), &level.points)
+                || (pos(&to) - here).length() > reach(here, level.topo.neighbours(v), &level.points)
                 || !move_keeps_fan::<false>(
                     surfaces,
                     level,
