@@ -920,6 +920,9 @@ fn print_summary(result: &Remeshed, output: &Path) {
             format!("{built}, runner-up of {n} candidates, kept on second opinion")
         }
         (Some(FinishedRole::LargerSampled), _) => format!("{built}, kept on second opinion"),
+        (Some(FinishedRole::Balanced), _) => {
+            format!("{built}, finished again with patch balancing on second opinion")
+        }
         (_, 0) => built.to_string(),
         (_, n) => format!("{built}, best of {n} candidates"),
     };

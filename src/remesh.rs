@@ -77,13 +77,17 @@ pub struct Summary {
     /// The repair of slivers and folds ran after every level
     /// (`WrapOptions::repair_every_level`), not only on the finest.
     pub repair_every_level: bool,
+    /// γ of the patch balancing the written result was made with (`WrapOptions::patch_balance`;
+    /// [`PATCH_BALANCE`] where the second opinion [`FinishedRole::Balanced`] was kept).
+    pub patch_balance: f32,
     /// The chosen base probed with the repair after every level, when there was a choice
     /// and the option was on; the repair is kept on every level if this meets as many
     /// fidelity goals as the chosen candidate's probe.
     pub repair_probe: Option<BaseCandidate>,
     /// When the chosen base's result missed a fidelity goal on the finest level: that result
     /// and the others finished after it (the base choice's runner-up, then a sampled base of
-    /// [`LARGER_SAMPLED_FACES`] faces, each while a goal was still missed), `kept` marking
+    /// [`LARGER_SAMPLED_FACES`] faces, then the best of these with patch balancing
+    /// ([`PATCH_BALANCE`]), each while a goal was still missed), `kept` marking
     /// the one written. Empty when the chosen base met every fidelity goal, or when there was
     /// no other base to finish.
     pub second_opinions: Vec<FinishedBase>,
@@ -224,6 +228,9 @@ pub enum FinishedRole {
     /// A sampled base of [`LARGER_SAMPLED_FACES`] faces, where the sampled candidate was
     /// smaller (no `--base-faces`, `--base auto`).
     LargerSampled,
+    /// The best base so far, finished again with patch balancing in the sphere domain
+    /// ([`PATCH_BALANCE`], `WrapOptions::patch_balance`).
+    Balanced,
 }
 
 impl FinishedRole {
@@ -232,6 +239,7 @@ impl FinishedRole {
             FinishedRole::Chosen => "the chosen base",
             FinishedRole::RunnerUp => "the runner-up base",
             FinishedRole::LargerSampled => "a larger base",
+            FinishedRole::Balanced => "the best base balanced",
         }
     }
 }
@@ -371,6 +379,7 @@ pub fn remesh(
     )?;
     let mut base_pinned = wrapping.opts.pin_base;
     let mut repair_every_level = wrapping.opts.repair_every_level;
+    let mut patch_balance = wrapping.opts.patch_balance;
     let snap = wrapping.opts.snaps();
     let mut base_flips = base_candidates
         .iter()
@@ -398,8 +407,8 @@ pub fn remesh(
     timings.metrics = t.elapsed().as_secs_f64();
 
     // A result that misses a fidelity goal gets second opinions: the base choice's runner-up,
-    // then a larger sampled base, each finished while a goal is still missed; the result
-    // meeting the most goals is kept.
+    // then a larger sampled base, then the best of these balanced, each finished while a goal
+    // is still missed; the result meeting the most goals is kept.
     let mut second_opinions = Vec::new();
     if !opts.skip_second_opinions
         && goals.distances.is_some()
@@ -420,12 +429,22 @@ pub fn remesh(
             .filter(|c| c.strategy == BaseStrategy::Sample)
             .map(|c| c.base_faces)
             .max();
-        for role in [FinishedRole::RunnerUp, FinishedRole::LargerSampled] {
+        for role in [
+            FinishedRole::RunnerUp,
+            FinishedRole::LargerSampled,
+            FinishedRole::Balanced,
+        ] {
             if goals.fidelity_met() == FinestGoals::FIDELITY {
                 break;
             }
             let other = match role {
                 FinishedRole::RunnerUp => runner_up.take(),
+                FinishedRole::Balanced => Some(OtherBase {
+                    base: base.clone(),
+                    strategy: base_strategy,
+                    pinned: base_pinned,
+                    flips: base_flips,
+                }),
                 _ if opts.base.strategy == BaseStrategy::Auto
                     && opts.base.target_faces.is_none()
                     && largest_sampled.is_some_and(|f| f < LARGER_SAMPLED_FACES) =>
@@ -457,9 +476,17 @@ pub fn remesh(
                 ));
                 break;
             }
-            let wrap_opts = WrapOptions {
-                pin_base: other.pinned,
-                ..opts.wrap.clone()
+            let wrap_opts = match role {
+                FinishedRole::Balanced => WrapOptions {
+                    pin_base: other.pinned,
+                    repair_every_level,
+                    patch_balance: PATCH_BALANCE,
+                    ..opts.wrap.clone()
+                },
+                _ => WrapOptions {
+                    pin_base: other.pinned,
+                    ..opts.wrap.clone()
+                },
             };
             // The result in hand stands whatever happens to a second opinion.
             let mut w = match Wrapping::new(kernels, &surfaces, &other.base, &wrap_opts) {
@@ -477,7 +504,11 @@ pub fn remesh(
             w.advance_to(wrap_opts.levels, &|_, done, total| {
                 progress(&stage, done, total)
             });
-            let (pinned, every_level) = (w.opts.pin_base, w.opts.repair_every_level);
+            let (pinned, every_level, balance) = (
+                w.opts.pin_base,
+                w.opts.repair_every_level,
+                w.opts.patch_balance,
+            );
             let other_hierarchy = w.finish();
             progress("metrics", 0, 1);
             let other_goals = measure(&other_hierarchy, other.base.faces.len());
@@ -503,6 +534,7 @@ pub fn remesh(
                 base_pinned = pinned;
                 base_flips = other.flips;
                 repair_every_level = every_level;
+                patch_balance = balance;
                 goals = other_goals;
             }
         }
@@ -555,6 +587,7 @@ pub fn remesh(
         canonical_order: opts.canonical_order,
         snap,
         repair_every_level,
+        patch_balance,
         repair_probe,
         second_opinions,
         base_splits: base.splits,
@@ -718,6 +751,11 @@ pub const SHAPE_GOAL_DEG: f64 = 20.0;
 /// fidelity goal and the sampled candidate was smaller (the grown base's upper limit; knight
 /// and scorpion choose bases of this size in the files' poses).
 pub const LARGER_SAMPLED_FACES: usize = 128;
+
+/// γ of `WrapOptions::patch_balance` for the second opinion [`FinishedRole::Balanced`].
+/// Measured at level 5 on scorpion in a random pose (its chosen base, without second
+/// opinions): patch-area CV 0.374 with none, 0.302 with γ = 0.5, 0.293 with 1.
+pub const PATCH_BALANCE: f32 = 1.0;
 
 /// The RMS distance (relative to M's diagonal) a result should stay within.
 pub const RMS_GOAL: f64 = 0.001;

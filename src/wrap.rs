@@ -143,6 +143,17 @@ pub struct WrapOptions {
     /// 0.003 lowers RMS further, armadillo 0.100% → 0.093%, horse 0.081% → 0.070%, at about the
     /// same angles and time). 0 = unchecked. Default 0.003.
     pub fidelity: f32,
+    /// Patch balancing in the sphere domain (our addition): each vertex's umbrella weight is
+    /// multiplied by (A / Ā)^γ, where A is the area of M held by the base patches of its faces
+    /// (averaged over them) and Ā the mean patch area, so that a patch boundary moves into
+    /// the larger patch. This is γ; 0 = off. The weights of eq. (1) equalise edge lengths on
+    /// M, and a strip patch along a thin part keeps short edges across it and a small area
+    /// whatever its length; this weighs the patches themselves. Used by the second opinion
+    /// `remesh::FinishedRole::Balanced`: measured at level 5 with γ = 1 on every base, the
+    /// patch-area CV of scorpion in a random pose 0.374 → 0.293 and of the coil 0.578 →
+    /// 0.415, but the choice among the bases then changed on horse and armadillo, whose
+    /// Hausdorff distances grew. Default 0.
+    pub patch_balance: f32,
 }
 
 impl Default for WrapOptions {
@@ -164,6 +175,7 @@ impl Default for WrapOptions {
             snap: true,
             sphere_fidelity: true,
             fidelity: 0.003,
+            patch_balance: 0.0,
         }
     }
 }
@@ -424,6 +436,7 @@ fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
                 "pin" => o.pin_base = x > 0.0,
                 "snap" => o.snap = x > 0.0,
                 "sphere_fidelity" => o.sphere_fidelity = x > 0.0,
+                "patch_balance" => o.patch_balance = x as f32,
                 _ => {}
             }
         }
@@ -579,6 +592,7 @@ impl<'a> Wrapping<'a> {
                     } else {
                         0.0
                     },
+                    (opts.patch_balance > 0.0).then_some((k, opts.patch_balance)),
                 );
                 shape_sweeps(kernels, surfaces, &mut level, opts);
                 r
@@ -806,15 +820,18 @@ fn sphere_step(
 }
 
 /// Sphere-domain relaxation (Sect. 7): umbrella steps on the pre-images with weights measured
-/// on M, then p = F(p'). Returns the number of rejected moves.
+/// on M, then p = F(p'). `balance` is (level k, γ) where the weights are also balanced
+/// between base patches ([`WrapOptions::patch_balance`]). Returns the number of rejected moves.
 fn relax_sphere(
     kernels: &dyn Kernels,
     surfaces: &Surfaces,
     level: &mut Level,
     steps: u32,
     fidelity: f32,
+    balance: Option<(u32, f32)>,
 ) -> usize {
     let mut density = Vec::new();
+    let vertex_areas = balance.map(|_| vertex_areas(surfaces)).unwrap_or_default();
     let mut rejected = 0;
     let tau = fidelity * surfaces.diagonal;
     let mut owner = if fidelity > 0.0 {
@@ -832,6 +849,10 @@ fn relax_sphere(
             &positions,
             &mut density,
         );
+        if let Some((k, gamma)) = balance {
+            let factors = patch_balance(kernels, surfaces, level, &vertex_areas, k, gamma);
+            density.iter_mut().zip(&factors).for_each(|(d, f)| *d *= f);
+        }
         let (moved, evaluated) = sphere_step(kernels, surfaces, level, &positions, &density, alpha);
         if fidelity > 0.0 {
             // Under the coverage bound: one colour class at a time, with the checks.
@@ -863,6 +884,64 @@ fn relax_sphere(
         }
     }
     rejected
+}
+
+/// A third of the area of M's faces at each vertex of M.
+fn vertex_areas(surfaces: &Surfaces) -> Vec<f32> {
+    let m = &surfaces.surface;
+    let mut areas = vec![0f32; m.len()];
+    for t in &surfaces.surface_bvh.faces {
+        let (a, b, c) = (
+            v3(m[t[0] as usize]),
+            v3(m[t[1] as usize]),
+            v3(m[t[2] as usize]),
+        );
+        let third = (b - a).cross(c - a).length() / 6.0;
+        for &v in &t[..3] {
+            areas[v as usize] += third;
+        }
+    }
+    areas
+}
+
+/// The factor of [`WrapOptions::patch_balance`] for each vertex of level `k`: (A / Ā)^γ
+/// averaged over its faces, where A is the area of M (`vertex_areas`) whose pre-images lie
+/// in the face's base patch (faces 4^k·i … 4^k·(i+1)−1 of level k are patch i).
+fn patch_balance(
+    kernels: &dyn Kernels,
+    surfaces: &Surfaces,
+    level: &Level,
+    vertex_areas: &[f32],
+    k: u32,
+    gamma: f32,
+) -> Vec<f32> {
+    let patches = level.faces.len() >> (2 * k);
+    let mut area = vec![0f32; patches];
+    for (m, &f) in locate(kernels, surfaces, level).iter().enumerate() {
+        if f != crate::kernels::NO_FACE {
+            area[(f as usize) >> (2 * k)] += vertex_areas[m];
+        }
+    }
+    let mean = area.iter().sum::<f32>() / patches as f32;
+    if mean <= 0.0 {
+        return vec![1.0; level.points.len()];
+    }
+    let patch_factor: Vec<f32> = area
+        .iter()
+        .map(|&a| (a.max(1e-6 * mean) / mean).powf(gamma))
+        .collect();
+    let mut sum = vec![0f32; level.points.len()];
+    let mut count = vec![0f32; level.points.len()];
+    for (f, t) in level.faces.iter().enumerate() {
+        for &v in t {
+            sum[v as usize] += patch_factor[f >> (2 * k)];
+            count[v as usize] += 1.0;
+        }
+    }
+    sum.iter()
+        .zip(&count)
+        .map(|(&s, &c)| if c > 0.0 { s / c } else { 1.0 })
+        .collect()
 }
 
 /// Surface relaxation (Sect. 4): umbrella steps in the tangent plane of S at each vertex, then
@@ -1858,5 +1937,43 @@ mod tests {
             assert!(tangled >= 3 * n, "{tangled} of {n}");
             assert!(untangled * 100 >= tangled * 95, "{untangled} of {tangled}");
         }
+    }
+
+    /// Patch balancing on M = a sphere with a tall cone that F compresses into a small cap,
+    /// each face of an icosphere its own patch (level 0): the faces over the cap hold far more
+    /// of M than the others, and the balanced weights move them apart until the areas of M
+    /// the faces hold vary much less than under the weights of eq. (1) alone.
+    #[test]
+    fn patch_balancing_evens_out_the_area_of_m_the_patches_hold() {
+        let (surfaces, start) = cone_and_level(0.3, 12.0, 2);
+        let areas = vertex_areas(&surfaces);
+        let total: f32 = areas.iter().sum();
+        let cv = |level: &Level| {
+            let mut held = vec![0f64; level.faces.len()];
+            let mut found = 0f32;
+            for (m, &f) in locate(&CpuKernels, &surfaces, level).iter().enumerate() {
+                if f != NO_FACE {
+                    held[f as usize] += f64::from(areas[m]);
+                    found += areas[m];
+                }
+            }
+            assert!(found > 0.99 * total, "{found} of {total} located");
+            crate::metrics::coefficient_of_variation(&held)
+        };
+        let relaxed = |balance: Option<(u32, f32)>| {
+            let mut level =
+                Level::new(start.faces.clone(), start.points.clone(), start.pre.clone());
+            relax_sphere(&CpuKernels, &surfaces, &mut level, 48, 0.0, balance);
+            level
+        };
+        let (before, plain, balanced) =
+            (cv(&start), cv(&relaxed(None)), cv(&relaxed(Some((0, 1.0)))));
+        eprintln!(
+            "CV of the area of M held per face: start {before:.3}, eq. (1) {plain:.3}, balanced {balanced:.3}"
+        );
+        assert!(
+            balanced < 0.7 * plain,
+            "balanced {balanced:.3}, eq. (1) {plain:.3}"
+        );
     }
 }

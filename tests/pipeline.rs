@@ -597,7 +597,11 @@ fn check_second_opinions(
                 );
             }
             FinishedRole::LargerSampled => {
-                assert_eq!(i, f.len() - 1, "{name}: the larger sampled base comes last");
+                assert!(
+                    i == f.len() - 1
+                        || (i == f.len() - 2 && f[i + 1].role == FinishedRole::Balanced),
+                    "{name}: the larger sampled base comes last but for the balanced one"
+                );
                 assert_eq!(f[i].strategy, BaseStrategy::Sample, "{name}");
                 assert_eq!(f[i].base_faces, LARGER_SAMPLED_FACES, "{name}");
                 assert!(
@@ -606,6 +610,15 @@ fn check_second_opinions(
                         .all(|c| c.strategy != BaseStrategy::Sample
                             || c.base_faces < LARGER_SAMPLED_FACES),
                     "{name}: a sampled candidate was as large"
+                );
+            }
+            FinishedRole::Balanced => {
+                assert_eq!(i, f.len() - 1, "{name}: the balanced base comes last");
+                let b = &f[best_of(i)];
+                assert_eq!(
+                    (f[i].strategy, f[i].base_faces, f[i].pinned, f[i].flips),
+                    (b.strategy, b.base_faces, b.pinned, b.flips),
+                    "{name}: the balanced base is not the best one before it"
                 );
             }
             FinishedRole::Chosen => panic!("{name}: the chosen base twice"),
@@ -641,23 +654,27 @@ fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
 /// A result that misses a fidelity goal is weighed against other bases, finished as well:
 /// without them (`Options::skip_second_opinions`) the run writes the chosen base's result,
 /// which the report gives first; when another is kept, the levels are those of a run with
-/// that base alone, bit for bit. At level 2 the three shapes miss a fidelity goal; the flat
-/// ellipsoid and the demo shape keep another base, the twisted one its chosen base, so both
-/// ways are checked.
+/// that base alone (balanced where the balanced one is kept), bit for bit. At level 2 the four
+/// shapes miss a fidelity goal; the flat ellipsoid and the demo shape keep a larger base, one
+/// twisted ellipsoid its chosen base and the other the balanced one, so each way is checked.
 #[test]
 fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
     use glam::{DQuat, DVec3};
-    use shrinkwrap::remesh::{FinestGoals, FinishedRole};
-    let mut twisted = shapes::ellipsoid(DVec3::new(1.0, 0.2, 0.05), 3);
-    for p in &mut twisted.positions {
-        let mut r = DQuat::from_rotation_x(3.0 * p.x) * DVec3::new(0.0, p.y, p.z);
-        r.y += p.x * p.x;
-        *p = DVec3::new(p.x, r.y, r.z);
-    }
-    let mut kept_other = Vec::new();
+    use shrinkwrap::remesh::{FinestGoals, FinishedRole, PATCH_BALANCE};
+    let twisted = |turns: f64| {
+        let mut twisted = shapes::ellipsoid(DVec3::new(1.0, 0.3, 0.05), 3);
+        for p in &mut twisted.positions {
+            let mut r = DQuat::from_rotation_x(turns * p.x) * DVec3::new(0.0, p.y, p.z);
+            r.y += p.x * p.x;
+            *p = DVec3::new(p.x, r.y, r.z);
+        }
+        twisted
+    };
+    let mut kept_roles = Vec::new();
     for (name, mesh) in [
         ("ellipsoid", shapes::ellipsoid(DVec3::new(1.0, 0.5, 0.1), 3)),
-        ("twisted ellipsoid", twisted),
+        ("twisted ellipsoid", twisted(3.0)),
+        ("more twisted ellipsoid", twisted(4.0)),
         ("demo", shapes::demo_shape()),
     ] {
         let r = run(mesh.clone(), 2);
@@ -680,7 +697,7 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
                 ))
                 .collect::<Vec<_>>()
         );
-        kept_other.push(kept.role != FinishedRole::Chosen);
+        kept_roles.push(kept.role);
 
         let mut opts = Options::default();
         opts.wrap.levels = 2;
@@ -695,11 +712,21 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
             continue;
         }
         assert_eq!(
-            kept.flips, 0,
-            "{name}: the comparison below needs a base as built"
+            r.summary.patch_balance,
+            if kept.role == FinishedRole::Balanced {
+                PATCH_BALANCE
+            } else {
+                0.0
+            },
+            "{name}"
         );
-        let alone = run_alone(mesh, 2, kept.strategy, kept.base_faces, kept.pinned, &r);
-        assert_same_levels(&r, &alone);
+        if kept.flips == 0 {
+            let alone = run_alone(mesh, 2, kept.strategy, kept.base_faces, kept.pinned, &r);
+            assert_same_levels(&r, &alone);
+        } else {
+            // The flipped base is the choice's own; a run alone would build it unflipped.
+            assert_eq!(kept.role, FinishedRole::Balanced, "{name}");
+        }
         assert!(
             r.summary
                 .notes
@@ -709,17 +736,24 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
             r.summary.notes
         );
     }
-    assert_eq!(kept_other, [true, false, true], "both ways are exercised");
-    // With one way of building the base there is no runner-up and no larger sampled base.
+    use FinishedRole::{Balanced, Chosen, LargerSampled};
+    assert_eq!(
+        kept_roles,
+        [LargerSampled, Chosen, Balanced, LargerSampled],
+        "each way is exercised"
+    );
+    // With one way of building the base there is no runner-up and no larger sampled base,
+    // only the same base balanced.
     let r = run_with(shapes::demo_shape(), 2, BaseStrategy::Grow, None);
     let s = &r.summary;
     let goals = s.goals();
     assert!(goals.fidelity_met() < FinestGoals::FIDELITY, "{goals:?}");
-    assert!(s.second_opinions.is_empty(), "{:?}", s.second_opinions);
+    let roles: Vec<_> = s.second_opinions.iter().map(|f| f.role).collect();
+    assert_eq!(roles, [Chosen, Balanced], "{:?}", s.second_opinions);
 }
 
 /// A run with one base alone, built by `strategy` (a sampled one with `faces` faces), pinned
-/// or not, with the repair after every level as `like` had it.
+/// or not, with the repair after every level and the patch balancing as `like` had them.
 fn run_alone(
     mesh: TriMesh,
     levels: u32,
@@ -732,6 +766,7 @@ fn run_alone(
     opts.wrap.levels = levels;
     opts.wrap.pin_base = pinned;
     opts.wrap.repair_every_level = like.summary.repair_every_level;
+    opts.wrap.patch_balance = like.summary.patch_balance;
     opts.base.strategy = strategy;
     if strategy == BaseStrategy::Sample {
         opts.base.target_faces = Some(faces);
