@@ -239,7 +239,7 @@ impl FinishedRole {
             FinishedRole::Chosen => "the chosen base",
             FinishedRole::RunnerUp => "the runner-up base",
             FinishedRole::LargerSampled => "a larger base",
-            FinishedRole::Balanced => "the best base balanced",
+            FinishedRole::Balanced => "the best base so far, balanced",
         }
     }
 }
