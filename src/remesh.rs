@@ -57,6 +57,9 @@ pub struct Timings {
 pub struct Summary {
     pub input_vertices: usize,
     pub input_faces: usize,
+    /// Flat 1-to-4 splits of the input before the sphere map (0 when it had at least
+    /// [`MIN_WORKING_FACES`] faces).
+    pub input_refined: u32,
     pub output_vertices: usize,
     pub output_faces: usize,
     pub levels: u32,
@@ -333,11 +336,22 @@ pub fn remesh(
     }
     let shift = recentre(&mut mesh);
     let scale = rescale(&mut mesh);
+    // The pipeline works on M split flat where M is coarse; the metrics measure M itself
+    // (the same surface).
+    let (work, refined) = refine_flat(&mesh);
+    if refined > 0 {
+        notes.push(format!(
+            "the input's {} faces were split flat 1-to-4 {} (its surface unchanged) to {} faces before the sphere map",
+            mesh.faces.len(),
+            if refined == 1 { "once".to_string() } else { format!("{refined} times") },
+            work.faces.len()
+        ));
+    }
     timings.validate = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     progress("sphere parameterization", 0, 1);
-    let map = sphere::parameterize(&mesh)?;
+    let map = sphere::parameterize(&work)?;
     if map.flips > 0 {
         return Err(Error::Parameterization(format!(
             "{} flipped triangles on the sphere",
@@ -348,8 +362,8 @@ pub fn remesh(
 
     let t = Instant::now();
     progress("base mesh", 0, 1);
-    let surfaces = Surfaces::new(&mesh, &map.points);
-    let candidates = base_candidates(&mesh, &map.points, &opts.base, &|pts| {
+    let surfaces = Surfaces::new(&work, &map.points);
+    let candidates = base_candidates(&work, &map.points, &opts.base, &|pts| {
         surfaces.evaluate(kernels, pts)
     });
     let sampled = candidates.iter().any(|c| c.0 == BaseStrategy::Sample);
@@ -369,7 +383,7 @@ pub fn remesh(
         candidates: base_candidates,
         repair_probe,
         mut runner_up,
-    } = choose_base(&mesh, kernels, &surfaces, candidates, &opts.wrap, progress)?;
+    } = choose_base(&work, kernels, &surfaces, candidates, &opts.wrap, progress)?;
     timings.base_choice = t.elapsed().as_secs_f64();
     crate::memory::check(
         input_faces,
@@ -449,7 +463,7 @@ pub fn remesh(
                     && opts.base.target_faces.is_none()
                     && largest_sampled.is_some_and(|f| f < LARGER_SAMPLED_FACES) =>
                 {
-                    base::build_sampled(&mesh, &map.points, LARGER_SAMPLED_FACES, &opts.base).map(
+                    base::build_sampled(&work, &map.points, LARGER_SAMPLED_FACES, &opts.base).map(
                         |b| OtherBase {
                             base: b,
                             strategy: BaseStrategy::Sample,
@@ -546,7 +560,7 @@ pub fn remesh(
     }
     let t = Instant::now();
     let thin_parts = (!opts.skip_metrics)
-        .then(|| ThinParts::measure(&mesh, &surfaces.surface_bvh).report(base.faces.len()));
+        .then(|| ThinParts::measure(&work, &surfaces.surface_bvh).report(base.faces.len()));
     if let Some(hint) = thin_parts.and_then(|t| t.hint(base.faces.len())) {
         notes.push(hint);
     }
@@ -576,6 +590,7 @@ pub fn remesh(
     let summary = Summary {
         input_vertices,
         input_faces,
+        input_refined: refined,
         output_vertices: finest.positions.len(),
         output_faces: finest.faces.len(),
         levels: opts.wrap.levels,
@@ -622,6 +637,37 @@ pub fn remesh(
         hierarchy,
         summary,
     })
+}
+
+/// An input with fewer faces than this is split flat 1-to-4 (new vertices at the edge
+/// midpoints, so its surface is unchanged) until it has at least this many, before the
+/// sphere map (our addition): about eight faces of M for each face of a 128-face base. The
+/// sphere map is linear on each face of M and F evaluates it there, so where a face of M is
+/// as large as a patch of S the map cannot bend inside the patch, and M's vertices are all
+/// the snap can aim at. Measured at level 5 on three control meshes (odedstein/meshes; 220,
+/// 268 and 372 faces), Hausdorff without → 1,000 → 2,000 → 16,000: fish's 1.35% → 1.02% →
+/// 1.02% → 0.59%, penguin's 1.78% → 1.51% → 1.96% → 1.08%, spot's 1.40% → 0.96% → 0.78% →
+/// 0.71%, and the patch-area CV of penguin's 0.71 → 0.30 → 0.22 → 0.23; the 48-face cube
+/// 0.82% → 0.41% at 1,000. A larger bound also splits decimated-knight.off (1,000 faces;
+/// at 4,000 its faces under 5° went 545 → 367, and brucewick.obj, 2,858 faces, got a
+/// folded edge): not measured on every mesh yet.
+pub const MIN_WORKING_FACES: usize = 1_000;
+
+/// `mesh` split flat 1-to-4 until it has [`MIN_WORKING_FACES`] faces, and how many times.
+fn refine_flat(mesh: &TriMesh) -> (TriMesh, u32) {
+    let mut work = mesh.clone();
+    let mut times = 0;
+    while work.faces.len() < MIN_WORKING_FACES {
+        let split = crate::subdivide::split(work.positions.len(), &work.faces);
+        let mut positions = work.positions;
+        let mids: Vec<_> = (split.edges.iter())
+            .map(|&[a, b]| (positions[a as usize] + positions[b as usize]) * 0.5)
+            .collect();
+        positions.extend(mids);
+        work = TriMesh::new(positions, split.faces);
+        times += 1;
+    }
+    (work, times)
 }
 
 /// M renumbered in an order that depends on its geometry only: vertices in lexicographic

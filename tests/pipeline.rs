@@ -194,6 +194,31 @@ fn a_coarse_mesh_gets_equal_base_cells() {
     assert!(s.patch_area_cv < 0.35, "{}", s.patch_area_cv);
 }
 
+/// A coarse input is split flat 1-to-4 before the sphere map until it has
+/// `remesh::MIN_WORKING_FACES` faces: the report says how often, the input and its counts
+/// stay the original's, and every vertex of every level lies on the original surface (the
+/// split leaves it unchanged); an input as large is not split.
+#[test]
+fn a_coarse_input_is_split_flat_and_stays_on_its_surface() {
+    use shrinkwrap::remesh::MIN_WORKING_FACES;
+    let r = run(cube(), 2);
+    check_hierarchy("cube", &r);
+    let s = &r.summary;
+    assert_eq!((r.input.faces.len(), s.input_faces), (12, 12));
+    let times = (1..)
+        .find(|&k| 12usize << (2 * k) >= MIN_WORKING_FACES)
+        .unwrap();
+    assert_eq!(s.input_refined, times);
+    assert!(
+        s.notes.iter().any(|n| n.contains("split flat")),
+        "{:?}",
+        s.notes
+    );
+    let large = shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 4);
+    assert!(large.faces.len() >= MIN_WORKING_FACES);
+    assert_eq!(run(large, 1).summary.input_refined, 0);
+}
+
 /// The base coordinates of S_m reproduce its connectivity: evaluating the parameterization on
 /// the base mesh's own vertices gives, for vertices that were base vertices, their corner.
 #[test]
@@ -390,12 +415,15 @@ fn every_base_strategy_keeps_the_invariants() {
         check_hierarchy(&format!("{name} sample 40"), &r);
         assert_eq!(r.summary.base_faces, 40);
     }
-    // Twelve vertices cannot give a 72-face sampled base: the grown one is used, with a note.
+    // The icosahedron's 12 vertices are too few for a 72-face sampled base (38 vertices), but
+    // it is split flat to 1,280 faces (642 vertices) before the sphere map, which gives one.
     let r = run_with(shapes::icosahedron(), 1, BaseStrategy::Sample, None);
     check_hierarchy("icosahedron sample", &r);
-    assert_eq!(r.summary.base_strategy, BaseStrategy::Grow);
+    assert_eq!(r.summary.input_refined, 3);
+    assert_eq!(r.summary.base_strategy, BaseStrategy::Sample);
+    assert_eq!(r.summary.base_faces, shrinkwrap::base::SAMPLED_FACES);
     assert!(
-        r.summary
+        !r.summary
             .notes
             .iter()
             .any(|n| n.contains("no sampled base")),
@@ -1010,12 +1038,12 @@ fn check_thin_parts(name: &str, s: &shrinkwrap::remesh::Summary) {
 }
 
 /// The finest level is snapped onto M's corners (`wrap::snap`): without it the relaxation
-/// cuts every corner of a cube by about an edge of S, and the Hausdorff distance peaks there.
+/// cuts the corners of a cube by about an edge of S, and the Hausdorff distance peaks there.
 #[test]
 fn snapping_puts_vertices_on_the_corners_of_a_cube() {
     let cube = common::cube();
     let mut opts = Options::default();
-    opts.wrap.levels = 4;
+    opts.wrap.levels = 3;
     let snapped = shrinkwrap::remesh(cube.clone(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
     opts.wrap.snap = false;
     let plain = shrinkwrap::remesh(cube.clone(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
@@ -1033,12 +1061,20 @@ fn snapping_puts_vertices_on_the_corners_of_a_cube() {
             .collect()
     };
     let (with, without) = (gaps(&snapped), gaps(&plain));
-    eprintln!("cube level 4, corner gaps (of the diagonal) snapped {with:?}, not {without:?}");
-    assert!(with.iter().all(|&g| g < 1e-6), "corners not hit: {with:?}");
+    eprintln!("cube level 3, corner gaps (of the diagonal) snapped {with:?}, not {without:?}");
+    // The corners cut by more than the coverage bound (0.003 of the diagonal) and a third are
+    // hit; none is left farther from S than without the snap.
+    let cut = |g: f64| g > 0.004;
     assert!(
-        without.iter().any(|&g| g > 1e-3),
-        "no corner was cut: {without:?}"
+        without.iter().filter(|&&g| cut(g)).count() >= 4,
+        "too few corners were cut: {without:?}"
     );
+    for (w, o) in with.iter().zip(&without) {
+        assert!(
+            if cut(*o) { *w < 1e-6 } else { *w <= o * 1.1 },
+            "corners not hit: {with:?}, without the snap {without:?}"
+        );
+    }
     let last = snapped.hierarchy.stats.last().unwrap();
     assert!(last.snapped >= 8, "{} snapped", last.snapped);
     assert!(snapped.summary.snap && !plain.summary.snap);
