@@ -490,18 +490,14 @@ pub fn remesh(
                 ));
                 break;
             }
-            let wrap_opts = match role {
-                FinishedRole::Balanced => WrapOptions {
-                    pin_base: other.pinned,
-                    repair_every_level,
-                    patch_balance: PATCH_BALANCE,
-                    ..opts.wrap.clone()
-                },
-                _ => WrapOptions {
-                    pin_base: other.pinned,
-                    ..opts.wrap.clone()
-                },
+            let mut wrap_opts = WrapOptions {
+                pin_base: other.pinned,
+                ..opts.wrap.clone()
             };
+            if role == FinishedRole::Balanced {
+                wrap_opts.repair_every_level = repair_every_level;
+                wrap_opts.patch_balance = PATCH_BALANCE;
+            }
             // The result in hand stands whatever happens to a second opinion.
             let mut w = match Wrapping::new(kernels, &surfaces, &other.base, &wrap_opts) {
                 Ok(w) => w,
@@ -658,13 +654,7 @@ fn refine_flat(mesh: &TriMesh) -> (TriMesh, u32) {
     let mut work = mesh.clone();
     let mut times = 0;
     while work.faces.len() < MIN_WORKING_FACES {
-        let split = crate::subdivide::split(work.positions.len(), &work.faces);
-        let mut positions = work.positions;
-        let mids: Vec<_> = (split.edges.iter())
-            .map(|&[a, b]| (positions[a as usize] + positions[b as usize]) * 0.5)
-            .collect();
-        positions.extend(mids);
-        work = TriMesh::new(positions, split.faces);
+        work = crate::shapes::split_1_to_4(&work);
         times += 1;
     }
     (work, times)

@@ -59,8 +59,9 @@ pub fn icosahedron() -> TriMesh {
     TriMesh::new(positions, faces)
 }
 
-/// One 1-to-4 midpoint split (new vertices at edge midpoints, not projected).
-fn split_1_to_4(mesh: &TriMesh) -> TriMesh {
+/// One 1-to-4 midpoint split (new vertices at edge midpoints, not projected), in
+/// [`crate::subdivide::split`]'s order.
+pub(crate) fn split_1_to_4(mesh: &TriMesh) -> TriMesh {
     let mut positions = mesh.positions.clone();
     let mut mid: HashMap<(u32, u32), u32> = HashMap::with_capacity(mesh.faces.len() * 2);
     let mut midpoint = |a: u32, b: u32, positions: &mut Vec<DVec3>| -> u32 {
