@@ -58,7 +58,7 @@ pub struct Summary {
     pub input_vertices: usize,
     pub input_faces: usize,
     /// Flat 1-to-4 splits of the input before the sphere map (0 when it had at least
-    /// [`MIN_WORKING_FACES`] faces).
+    /// [`working_faces`] faces).
     pub input_refined: u32,
     pub output_vertices: usize,
     pub output_faces: usize,
@@ -338,7 +338,7 @@ pub fn remesh(
     let scale = rescale(&mut mesh);
     // The pipeline works on M split flat where M is coarse; the metrics measure M itself
     // (the same surface).
-    let (work, refined) = refine_flat(&mesh);
+    let (work, refined) = refine_flat(&mesh, working_faces(opts.wrap.levels));
     if refined > 0 {
         notes.push(format!(
             "the input's {} faces were split flat 1-to-4 {} (its surface unchanged) to {} faces before the sphere map",
@@ -555,8 +555,24 @@ pub fn remesh(
         }
     }
     let t = Instant::now();
-    let thin_parts = (!opts.skip_metrics)
-        .then(|| ThinParts::measure(&work, &surfaces.surface_bvh).report(base.faces.len()));
+    // Measured on M itself: a flat split leaves the surface as it is but not the curvature
+    // estimated at its vertices.
+    let thin_parts = (!opts.skip_metrics).then(|| {
+        let parts = if refined > 0 {
+            let surface = mesh
+                .positions
+                .iter()
+                .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+                .collect();
+            ThinParts::measure(
+                &mesh,
+                &crate::kernels::bvh::MeshBvh::new(surface, &mesh.faces),
+            )
+        } else {
+            ThinParts::measure(&work, &surfaces.surface_bvh)
+        };
+        parts.report(base.faces.len())
+    });
     if let Some(hint) = thin_parts.and_then(|t| t.hint(base.faces.len())) {
         notes.push(hint);
     }
@@ -637,23 +653,31 @@ pub fn remesh(
 
 /// An input with fewer faces than this is split flat 1-to-4 (new vertices at the edge
 /// midpoints, so its surface is unchanged) until it has at least this many, before the
-/// sphere map (our addition): about eight faces of M for each face of a 128-face base. The
-/// sphere map is linear on each face of M and F evaluates it there, so where a face of M is
-/// as large as a patch of S the map cannot bend inside the patch, and M's vertices are all
-/// the snap can aim at. Measured at level 5 on three control meshes (odedstein/meshes; 220,
-/// 268 and 372 faces), Hausdorff without → 1,000 → 2,000 → 16,000: fish's 1.35% → 1.02% →
-/// 1.02% → 0.59%, penguin's 1.78% → 1.51% → 1.96% → 1.08%, spot's 1.40% → 0.96% → 0.78% →
-/// 0.71%, and the patch-area CV of penguin's 0.71 → 0.30 → 0.22 → 0.23; the 48-face cube
-/// 0.82% → 0.41% at 1,000. A larger bound also splits decimated-knight.off (1,000 faces;
-/// at 4,000 its faces under 5° went 545 → 367, and brucewick.obj, 2,858 faces, got a
-/// folded edge): not measured on every mesh yet.
+/// sphere map (our addition), and from level 4 on until it has [`working_faces`]. The sphere map is linear on each face of M and F evaluates it there,
+/// so where a face of M is as large as a patch of S the map cannot bend inside the patch,
+/// and M's vertices are all the snap can aim at. Measured at level 5 on three control
+/// meshes (odedstein/meshes; 220, 268 and 372 faces), Hausdorff without → 1,000 → 2,000 →
+/// 16,000: fish's 1.35% → 1.02% → 1.02% → 0.59%, penguin's 1.78% → 1.51% → 1.96% → 1.08%,
+/// spot's 1.40% → 0.96% → 0.78% → 0.71%, and the patch-area CV of penguin's 0.71 → 0.30 →
+/// 0.22 → 0.23; the 48-face cube 0.82% → 0.41% at 1,000.
 pub const MIN_WORKING_FACES: usize = 1_000;
 
-/// `mesh` split flat 1-to-4 until it has [`MIN_WORKING_FACES`] faces, and how many times.
-fn refine_flat(mesh: &TriMesh) -> (TriMesh, u32) {
+/// The faces M is split flat to before a run of `levels` levels: [`MIN_WORKING_FACES`], and
+/// 4^(levels+1), so that a face of M carries at most about 32 faces of S_levels on the
+/// largest default base (128 faces), whatever the level. Measured at level 5 (4,096 faces)
+/// on decimated-knight.off (1,000 faces, split twice): faces under 5° 545 → 3, folded edges
+/// 30 → 12, 1st-percentile angle 7.2° → 11.4°, Hausdorff 0.65% → 0.53%. A larger bound helps
+/// further but costs time where M is split: 16,000 faces split spot.obj (5,856) once and
+/// doubled its time.
+pub fn working_faces(levels: u32) -> usize {
+    MIN_WORKING_FACES.max(4usize.saturating_pow(levels.saturating_add(1)))
+}
+
+/// `mesh` split flat 1-to-4 until it has `min_faces` faces, and how many times.
+fn refine_flat(mesh: &TriMesh, min_faces: usize) -> (TriMesh, u32) {
     let mut work = mesh.clone();
     let mut times = 0;
-    while work.faces.len() < MIN_WORKING_FACES {
+    while work.faces.len() < min_faces {
         work = crate::shapes::split_1_to_4(&work);
         times += 1;
     }

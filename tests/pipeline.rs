@@ -195,18 +195,22 @@ fn a_coarse_mesh_gets_equal_base_cells() {
 }
 
 /// A coarse input is split flat 1-to-4 before the sphere map until it has
-/// `remesh::MIN_WORKING_FACES` faces: the report says how often, the input and its counts
-/// stay the original's, and every vertex of every level lies on the original surface (the
-/// split leaves it unchanged); an input as large is not split.
+/// `remesh::working_faces(levels)` faces (1,000 up to level 4, 4^(levels+1) above): the
+/// report says how often, the input and its counts stay the original's, and every vertex of
+/// every level lies on the original surface (the split leaves it unchanged); an input as
+/// large is not split.
 #[test]
 fn a_coarse_input_is_split_flat_and_stays_on_its_surface() {
-    use shrinkwrap::remesh::MIN_WORKING_FACES;
+    use shrinkwrap::remesh::{MIN_WORKING_FACES, working_faces};
+    assert_eq!(working_faces(2), MIN_WORKING_FACES);
+    assert_eq!(working_faces(4), 1024);
+    assert_eq!(working_faces(5), 4096);
     let r = run(cube(), 2);
     check_hierarchy("cube", &r);
     let s = &r.summary;
     assert_eq!((r.input.faces.len(), s.input_faces), (12, 12));
     let times = (1..)
-        .find(|&k| 12usize << (2 * k) >= MIN_WORKING_FACES)
+        .find(|&k| 12usize << (2 * k) >= working_faces(2))
         .unwrap();
     assert_eq!(s.input_refined, times);
     assert!(
@@ -215,7 +219,7 @@ fn a_coarse_input_is_split_flat_and_stays_on_its_surface() {
         s.notes
     );
     let large = shapes::ellipsoid(glam::DVec3::new(2.0, 1.0, 0.6), 4);
-    assert!(large.faces.len() >= MIN_WORKING_FACES);
+    assert!(large.faces.len() >= working_faces(1));
     assert_eq!(run(large, 1).summary.input_refined, 0);
 }
 
@@ -250,40 +254,55 @@ fn hierarchy_invariants_on_generated_shapes() {
     }
 }
 
-/// A CAD cylinder (caps fanned from a rim vertex into slivers) meets every goal at level 5:
+/// A CAD cylinder (caps fanned from a rim vertex into slivers) meets every goal at level 5.
+/// At level 4 (split flat once, to 4,080 faces, where level 5 splits it twice) it shows why:
 /// the base choice judges the Hausdorff goal on the distance predicted for the finest level
-/// (`remesh::predict_hausdorff`), so the grown base, still 1.3% from M at the probe level,
+/// (`remesh::predict_hausdorff`), so the grown base, still over 1% from M at the probe level,
 /// is not refused for a worse-shaped sampled one (which gave a 1st-percentile angle of 6.3°
-/// and 10 faces under 5° here when the goal was judged at the probe level itself).
+/// and 10 faces under 5° at level 5 when the goal was judged at the probe level itself,
+/// before the flat split grew with the level).
 #[test]
 fn cad_cylinder_meets_every_goal() {
     let mesh = shapes::cad_cylinder(256, 3.0);
     assert_eq!(mesh.faces.len(), 1020);
-    let r = run(mesh, 5);
-    check_hierarchy("cad cylinder", &r);
-    let s = &r.summary;
-    let d = s.distances.expect("distances measured");
-    assert!(d.hausdorff <= 0.01, "Hausdorff {}", d.hausdorff);
-    assert!(d.rms <= 0.001, "RMS {}", d.rms);
-    assert!(
-        s.angles.p1_deg >= 20.0,
-        "1st-percentile angle {}",
-        s.angles.p1_deg
-    );
-    assert_eq!(s.angles.below_5deg, 0);
-    assert_eq!(s.folded_edges, 0);
-    assert!(s.patch_area_cv <= 0.35, "patch-area CV {}", s.patch_area_cv);
-    let chosen = s
-        .base_candidates
-        .iter()
-        .find(|c| c.chosen)
-        .expect("a base chosen");
-    assert!(
-        chosen.hausdorff > 0.01 && chosen.hausdorff_predicted <= 0.01,
-        "the chosen base was {:.2}% from M at the probe level, predicted {:.2}%",
-        100.0 * chosen.hausdorff,
-        100.0 * chosen.hausdorff_predicted
-    );
+    for levels in [5, 4] {
+        let r = run(mesh.clone(), levels);
+        check_hierarchy(&format!("cad cylinder, level {levels}"), &r);
+        let s = &r.summary;
+        assert_eq!(s.input_refined, levels - 3, "level {levels}");
+        let d = s.distances.expect("distances measured");
+        assert!(
+            d.hausdorff <= 0.01,
+            "level {levels}: Hausdorff {}",
+            d.hausdorff
+        );
+        assert!(d.rms <= 0.001, "level {levels}: RMS {}", d.rms);
+        assert!(
+            s.angles.p1_deg >= 20.0,
+            "level {levels}: 1st-percentile angle {}",
+            s.angles.p1_deg
+        );
+        assert_eq!(s.angles.below_5deg, 0, "level {levels}");
+        assert_eq!(s.folded_edges, 0, "level {levels}");
+        assert!(
+            s.patch_area_cv <= 0.35,
+            "level {levels}: patch-area CV {}",
+            s.patch_area_cv
+        );
+        if levels == 4 {
+            let chosen = s
+                .base_candidates
+                .iter()
+                .find(|c| c.chosen)
+                .expect("a base chosen");
+            assert!(
+                chosen.hausdorff > 0.01 && chosen.hausdorff_predicted <= 0.01,
+                "the chosen base was {:.2}% from M at the probe level, predicted {:.2}%",
+                100.0 * chosen.hausdorff,
+                100.0 * chosen.hausdorff_predicted
+            );
+        }
+    }
 }
 
 /// Random shapes, each turned, scaled (1e-3 to 1e3), moved and with its vertices renumbered,
