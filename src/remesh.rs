@@ -338,20 +338,46 @@ pub fn remesh(
     let scale = rescale(&mut mesh);
     // The pipeline works on M split flat where M is coarse; the metrics measure M itself
     // (the same surface).
-    let (work, refined) = refine_flat(&mesh, working_faces(opts.wrap.levels));
-    if refined > 0 {
-        notes.push(format!(
-            "the input's {} faces were split flat 1-to-4 {} (its surface unchanged) to {} faces before the sphere map",
-            mesh.faces.len(),
-            if refined == 1 { "once".to_string() } else { format!("{refined} times") },
-            work.faces.len()
-        ));
-    }
+    let (mut work, mut refined) = refine_flat(&mesh, working_faces(opts.wrap.levels));
     timings.validate = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     progress("sphere parameterization", 0, 1);
-    let map = sphere::parameterize(&work)?;
+    let mut map = sphere::parameterize(&work)?;
+    // M's faces long on the sphere (slivers across a CAD part's caps and sides) are split
+    // further, and M mapped again.
+    let mut extent = sphere_extent(&work, &map.points);
+    let mut spanned = None;
+    while extent > MAX_SPHERE_EXTENT
+        && refined < MAX_FLAT_SPLITS
+        && work.faces.len() < MAX_EXTENT_SPLIT_FACES
+        && map.flips == 0
+    {
+        spanned.get_or_insert(extent);
+        work = crate::shapes::split_1_to_4(&work);
+        refined += 1;
+        map = sphere::parameterize(&work)?;
+        extent = sphere_extent(&work, &map.points);
+    }
+    if refined > 0 {
+        let why = match spanned {
+            Some(e) => format!(
+                "; its faces were long on the sphere (90th percentile {:.1} times a 128-face base's edge)",
+                2.0 * e / MAX_SPHERE_EXTENT
+            ),
+            None => String::new(),
+        };
+        notes.push(format!(
+            "the input's {} faces were split flat 1-to-4 {} (its surface unchanged) to {} faces before the sphere map{why}",
+            mesh.faces.len(),
+            match refined {
+                1 => "once".to_string(),
+                2 => "twice".to_string(),
+                n => format!("{n} times"),
+            },
+            work.faces.len()
+        ));
+    }
     if map.flips > 0 {
         return Err(Error::Parameterization(format!(
             "{} flipped triangles on the sphere",
@@ -671,6 +697,47 @@ pub const MIN_WORKING_FACES: usize = 1_000;
 /// doubled its time.
 pub fn working_faces(levels: u32) -> usize {
     MIN_WORKING_FACES.max(4usize.saturating_pow(levels.saturating_add(1)))
+}
+
+/// How long on the sphere M's faces may be before M is split flat once more (our
+/// addition): the 90th percentile over M's faces of the longest chord of each face's sphere
+/// triangle may be at most twice the edge of an equilateral triangle of a 128-face base's
+/// area (2 × 0.476). Where M's faces are longer, a face of M spans more than a base patch
+/// and the map cannot bend inside it. Measured, in units of that edge, after the split to
+/// [`working_faces`] at level 5: at most 0.36 on the files of `../shared/meshes` (spot; 0.31
+/// on decimated-knight.off split twice, 1.31 unsplit), 0.65 on the stress shapes (the needle;
+/// the coil 0.64) and on the outside meshes 0.64 (penguin's cage); 3.2–3.5 on CAD cylinders
+/// whose caps are fanned from a rim vertex (`shapes::cad_cylinder`, 1,030 and 2,048 segments),
+/// which broke: 2,048 segments (8,188 faces) gave a Hausdorff distance of 23% and a
+/// patch-area CV of 4.7, 1,030 segments 6.7% and 1.6. Split until under the bound (once or
+/// twice), such cylinders of 64 to 2,048 segments and heights 0.5 to 10 meet every fidelity
+/// goal.
+pub const MAX_SPHERE_EXTENT: f64 = 2.0 * 0.476_156_403_431_978_7;
+
+/// At most this many flat splits in all; an input still longer on the sphere is wrapped as
+/// it is.
+pub const MAX_FLAT_SPLITS: u32 = 6;
+
+/// A mesh of this many faces or more is not split for its length on the sphere (it would
+/// pass a million faces); it is wrapped as it is.
+pub const MAX_EXTENT_SPLIT_FACES: usize = 262_144;
+
+/// The 90th percentile over M's faces of the longest chord of each face's triangle on the
+/// sphere.
+pub fn sphere_extent(mesh: &TriMesh, sphere: &[glam::DVec3]) -> f64 {
+    let mut longest: Vec<f64> = mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|v| sphere[v as usize]);
+            a.distance(b).max(b.distance(c)).max(c.distance(a))
+        })
+        .collect();
+    if longest.is_empty() {
+        return 0.0;
+    }
+    let k = (longest.len() * 9 / 10).min(longest.len() - 1);
+    *longest.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// `mesh` split flat 1-to-4 until it has `min_faces` faces, and how many times.
@@ -1125,4 +1192,28 @@ pub fn choose_base<'a>(
 /// 4^k·(i+1) descend from base face i).
 pub fn patch_area_cv(level: &TriMesh, base_faces: usize) -> f64 {
     metrics::coefficient_of_variation(&metrics::patches::patch_areas(level, base_faces))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On a unit icosahedron every face's longest chord is the edge, 4 / √(10 + 2√5); split
+    /// flat once and pushed onto the sphere, the 90th percentile is the longest child edge,
+    /// shorter than the parent's but more than half of it.
+    #[test]
+    fn sphere_extent_is_the_90th_percentile_of_the_faces_longest_chords() {
+        let ico = crate::shapes::icosahedron();
+        let on_sphere: Vec<glam::DVec3> = ico.positions.iter().map(|p| p.normalize()).collect();
+        let edge = 4.0 / (10.0 + 2.0 * 5f64.sqrt()).sqrt();
+        assert!((sphere_extent(&ico, &on_sphere) - edge).abs() < 1e-12);
+        let fine = crate::shapes::split_1_to_4(&ico);
+        let on_sphere: Vec<glam::DVec3> = fine.positions.iter().map(|p| p.normalize()).collect();
+        let e = sphere_extent(&fine, &on_sphere);
+        assert!(e > 0.5 * edge && e < edge, "{e} against {edge}");
+        assert_eq!(
+            sphere_extent(&TriMesh::new(Vec::new(), Vec::new()), &[]),
+            0.0
+        );
+    }
 }

@@ -305,6 +305,33 @@ fn cad_cylinder_meets_every_goal() {
     }
 }
 
+/// A CAD cylinder of 1,030 segments (4,116 faces, more than level 5's 4,096: fan caps and
+/// side strips, each face a sliver about as long as the part) is split flat because its
+/// faces are long on the sphere (`remesh::MAX_SPHERE_EXTENT`), and then meets the fidelity
+/// goals at level 5; unsplit it was 6.7% from M with a patch-area CV of 1.6.
+#[test]
+fn a_mesh_of_long_slivers_is_split_flat_and_meets_the_fidelity_goals() {
+    use shrinkwrap::remesh::{MAX_SPHERE_EXTENT, working_faces};
+    let mesh = shapes::cad_cylinder(1030, 3.0);
+    assert!(mesh.faces.len() >= working_faces(5));
+    let r = run(mesh, 5);
+    check_hierarchy("long cad cylinder", &r);
+    let s = &r.summary;
+    assert!(s.input_refined >= 1);
+    assert!(
+        s.notes.iter().any(|n| n.contains("long on the sphere")),
+        "{:?}",
+        s.notes
+    );
+    let d = s.distances.expect("distances measured");
+    assert!(d.hausdorff <= 0.01, "Hausdorff {}", d.hausdorff);
+    assert!(d.rms <= 0.001, "RMS {}", d.rms);
+    assert!(s.patch_area_cv <= 0.35, "patch-area CV {}", s.patch_area_cv);
+    // The bound is twice the edge of an equilateral triangle of a 128-face base's area.
+    let edge = (4.0 * (4.0 * std::f64::consts::PI / 128.0) / 3f64.sqrt()).sqrt();
+    assert!((MAX_SPHERE_EXTENT - 2.0 * edge).abs() < 1e-12);
+}
+
 /// Random shapes, each turned, scaled (1e-3 to 1e3), moved and with its vertices renumbered,
 /// keep every invariant: bumpy and dented spheres, thin ellipsoids and twisted bent bars. (A
 /// longer run of the same kind, 200 shapes at level 3, found no error; the one input that
