@@ -700,18 +700,20 @@ pub fn working_faces(levels: u32) -> usize {
 }
 
 /// How long on the sphere M's faces may be before M is split flat once more (our
-/// addition): the 90th percentile over M's faces of the longest chord of each face's sphere
-/// triangle may be at most twice the edge of an equilateral triangle of a 128-face base's
+/// addition): the 90th percentile over M's area of the longest chord of each face's sphere
+/// triangle ([`sphere_extent`]) may be at most twice the edge of an equilateral triangle of a 128-face base's
 /// area (2 × 0.476). Where M's faces are longer, a face of M spans more than a base patch
 /// and the map cannot bend inside it. Measured, in units of that edge, after the split to
-/// [`working_faces`] at level 5: at most 0.36 on the files of `../shared/meshes` (spot; 0.31
-/// on decimated-knight.off split twice, 1.31 unsplit), 0.65 on the stress shapes (the needle;
-/// the coil 0.64) and on the outside meshes 0.64 (penguin's cage); 3.2–3.5 on CAD cylinders
-/// whose caps are fanned from a rim vertex (`shapes::cad_cylinder`, 1,030 and 2,048 segments),
-/// which broke: 2,048 segments (8,188 faces) gave a Hausdorff distance of 23% and a
-/// patch-area CV of 4.7, 1,030 segments 6.7% and 1.6. Split until under the bound (once or
-/// twice), such cylinders of 64 to 2,048 segments and heights 0.5 to 10 meet every fidelity
-/// goal.
+/// [`working_faces`] at level 5: at most 0.40 on the files of `../shared/meshes` (spot;
+/// decimated-knight.off 0.35 split twice), 0.88 on the stress shapes (the coil) and 0.90 on
+/// the outside meshes (penguin's cage); 3.2–3.7 on CAD cylinders whose caps are fanned from
+/// a rim vertex (`shapes::cad_cylinder`, 1,030 and 2,048 segments) and 3.2 on a CAD cube
+/// whose top alone is finely tessellated, which broke: 2,048 segments (8,188 faces) gave a
+/// Hausdorff distance of 23% and a patch-area CV of 4.7, 1,030 segments 6.7% and 1.6, the
+/// cube 1.37% and 2.0. Split until under the bound (once or twice), such cylinders of 64 to
+/// 2,048 segments and heights 0.5 to 10, and the cube, meet every fidelity goal. Counted
+/// over faces instead of area, the percentile missed the cube (most of its faces are in the
+/// top).
 pub const MAX_SPHERE_EXTENT: f64 = 2.0 * 0.476_156_403_431_978_7;
 
 /// At most this many flat splits in all; an input still longer on the sphere is wrapped as
@@ -722,22 +724,29 @@ pub const MAX_FLAT_SPLITS: u32 = 6;
 /// pass a million faces); it is wrapped as it is.
 pub const MAX_EXTENT_SPLIT_FACES: usize = 262_144;
 
-/// The 90th percentile over M's faces of the longest chord of each face's triangle on the
-/// sphere.
+/// The 90th percentile over M's area of the longest chord of each face's triangle on the
+/// sphere: the length on the sphere that faces holding 90% of M's area stay within.
 pub fn sphere_extent(mesh: &TriMesh, sphere: &[glam::DVec3]) -> f64 {
-    let mut longest: Vec<f64> = mesh
+    let area = mesh.face_areas();
+    let mut longest: Vec<(f64, f64)> = mesh
         .faces
         .iter()
-        .map(|f| {
-            let [a, b, c] = f.map(|v| sphere[v as usize]);
-            a.distance(b).max(b.distance(c)).max(c.distance(a))
+        .zip(&area)
+        .map(|(f, &a)| {
+            let [p, q, r] = f.map(|v| sphere[v as usize]);
+            (p.distance(q).max(q.distance(r)).max(r.distance(p)), a)
         })
         .collect();
-    if longest.is_empty() {
-        return 0.0;
+    longest.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+    let total: f64 = area.iter().sum();
+    let mut held = 0.0;
+    for &(chord, a) in &longest {
+        held += a;
+        if held >= 0.9 * total {
+            return chord;
+        }
     }
-    let k = (longest.len() * 9 / 10).min(longest.len() - 1);
-    *longest.select_nth_unstable_by(k, f64::total_cmp).1
+    longest.last().map_or(0.0, |x| x.0)
 }
 
 /// `mesh` split flat 1-to-4 until it has `min_faces` faces, and how many times.
@@ -1198,11 +1207,13 @@ pub fn patch_area_cv(level: &TriMesh, base_faces: usize) -> f64 {
 mod tests {
     use super::*;
 
-    /// On a unit icosahedron every face's longest chord is the edge, 4 / √(10 + 2√5); split
-    /// flat once and pushed onto the sphere, the 90th percentile is the longest child edge,
-    /// shorter than the parent's but more than half of it.
+    /// On a unit icosahedron (faces of equal area) every face's longest chord is the edge,
+    /// 4 / √(10 + 2√5); split flat once and pushed onto the sphere, the 90th percentile is
+    /// a child's edge, shorter than the parent's but more than half of it. With one vertex
+    /// of M pulled out (its five faces then hold most of M's area), the value is where the
+    /// faces no longer than it first hold 90% of M's area.
     #[test]
-    fn sphere_extent_is_the_90th_percentile_of_the_faces_longest_chords() {
+    fn sphere_extent_is_the_90th_percentile_over_area_of_the_longest_chords() {
         let ico = crate::shapes::icosahedron();
         let on_sphere: Vec<glam::DVec3> = ico.positions.iter().map(|p| p.normalize()).collect();
         let edge = 4.0 / (10.0 + 2.0 * 5f64.sqrt()).sqrt();
@@ -1211,6 +1222,24 @@ mod tests {
         let on_sphere: Vec<glam::DVec3> = fine.positions.iter().map(|p| p.normalize()).collect();
         let e = sphere_extent(&fine, &on_sphere);
         assert!(e > 0.5 * edge && e < edge, "{e} against {edge}");
+        let mut pulled = fine.clone();
+        pulled.positions[0] *= 20.0;
+        let e = sphere_extent(&pulled, &on_sphere);
+        let area = pulled.face_areas();
+        let total: f64 = area.iter().sum();
+        let chord = |f: &[u32; 3]| {
+            let [p, q, r] = f.map(|v| on_sphere[v as usize]);
+            p.distance(q).max(q.distance(r)).max(r.distance(p))
+        };
+        let share = |keep: &dyn Fn(f64) -> bool| {
+            let held: f64 = (pulled.faces.iter().zip(&area))
+                .filter(|(f, _)| keep(chord(f)))
+                .map(|(_, a)| a)
+                .sum();
+            held / total
+        };
+        assert!(share(&|c| c <= e) >= 0.9);
+        assert!(share(&|c| c < e) < 0.9);
         assert_eq!(
             sphere_extent(&TriMesh::new(Vec::new(), Vec::new()), &[]),
             0.0

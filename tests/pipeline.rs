@@ -332,6 +332,74 @@ fn a_mesh_of_long_slivers_is_split_flat_and_meets_the_fidelity_goals() {
     assert!((MAX_SPHERE_EXTENT - 2.0 * edge).abs() < 1e-12);
 }
 
+/// A unit cube as CAD tools tessellate one: its top a fine 64 × 64 grid, its bottom two
+/// triangles and each side fanned from its two bottom corners to the top's rim (8,454
+/// faces, nearly all of them in the top, five sixths of the area in the rest).
+fn cube_with_a_dense_top() -> TriMesh {
+    use std::collections::HashMap;
+    let n = 64;
+    let mut positions = Vec::new();
+    let mut index = HashMap::new();
+    let mut vid = |x: f64, y: f64, z: f64| {
+        let key = [x, y, z].map(|c| (c * 1e9).round() as i64);
+        *index.entry(key).or_insert_with(|| {
+            positions.push(glam::DVec3::new(x, y, z));
+            positions.len() as u32 - 1
+        })
+    };
+    let t = |i: usize| i as f64 / n as f64;
+    let mut faces = Vec::new();
+    for i in 0..n {
+        for j in 0..n {
+            let a = vid(t(i), t(j), 1.0);
+            let b = vid(t(i + 1), t(j), 1.0);
+            let c = vid(t(i + 1), t(j + 1), 1.0);
+            let d = vid(t(i), t(j + 1), 1.0);
+            faces.extend([[a, b, c], [a, c, d]]);
+        }
+    }
+    let corner = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(x, y)| vid(x, y, 0.0));
+    faces.extend([
+        [corner[0], corner[2], corner[1]],
+        [corner[0], corner[3], corner[2]],
+    ]);
+    for side in 0..4 {
+        let rim: Vec<u32> = (0..=n)
+            .map(|k| match side {
+                0 => vid(t(k), 0.0, 1.0),
+                1 => vid(1.0, t(k), 1.0),
+                2 => vid(1.0 - t(k), 1.0, 1.0),
+                _ => vid(0.0, 1.0 - t(k), 1.0),
+            })
+            .collect();
+        let (b0, b1) = (corner[side], corner[(side + 1) % 4]);
+        for k in 0..n {
+            let apex = if k < n / 2 { b0 } else { b1 };
+            faces.push([apex, rim[k + 1], rim[k]]);
+        }
+        faces.push([b0, b1, rim[n / 2]]);
+    }
+    TriMesh::new(positions, faces)
+}
+
+/// A mesh whose faces are fine where it has detail and huge elsewhere (a CAD cube with a
+/// densely tessellated top) is split flat because the faces holding most of its area are
+/// long on the sphere, though most of its faces are short; unsplit it was 1.37% from M with
+/// a patch-area CV of 2.0 at level 5.
+#[test]
+fn a_mesh_of_a_few_huge_faces_is_split_flat_and_meets_the_fidelity_goals() {
+    let mesh = cube_with_a_dense_top();
+    assert_eq!(mesh.faces.len(), 8454);
+    let r = run(mesh, 5);
+    check_hierarchy("cube with a dense top", &r);
+    let s = &r.summary;
+    assert!(s.input_refined >= 1);
+    let d = s.distances.expect("distances measured");
+    assert!(d.hausdorff <= 0.01, "Hausdorff {}", d.hausdorff);
+    assert!(d.rms <= 0.001, "RMS {}", d.rms);
+    assert!(s.patch_area_cv <= 0.35, "patch-area CV {}", s.patch_area_cv);
+}
+
 /// Random shapes, each turned, scaled (1e-3 to 1e3), moved and with its vertices renumbered,
 /// keep every invariant: bumpy and dented spheres, thin ellipsoids and twisted bent bars. (A
 /// longer run of the same kind, 200 shapes at level 3, found no error; the one input that
