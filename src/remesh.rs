@@ -679,9 +679,10 @@ pub fn remesh(
 
 /// An input with fewer faces than this is split flat 1-to-4 (new vertices at the edge
 /// midpoints, so its surface is unchanged) until it has at least this many, before the
-/// sphere map (our addition), and from level 4 on until it has [`working_faces`]. The sphere map is linear on each face of M and F evaluates it there,
-/// so where a face of M is as large as a patch of S the map cannot bend inside the patch,
-/// and M's vertices are all the snap can aim at. Measured at level 5 on three control
+/// sphere map (our addition), and from level 4 on until it has [`working_faces`]. The
+/// sphere map is linear on each face of M and F evaluates it there, so where a face of M is
+/// as large as a patch of S the map cannot bend inside the patch, and M's vertices are all
+/// the snap can aim at. Measured at level 5 on three control
 /// meshes (odedstein/meshes; 220, 268 and 372 faces), Hausdorff without → 1,000 → 2,000 →
 /// 16,000: fish's 1.35% → 1.02% → 1.02% → 0.59%, penguin's 1.78% → 1.51% → 1.96% → 1.08%,
 /// spot's 1.40% → 0.96% → 0.78% → 0.71%, and the patch-area CV of penguin's 0.71 → 0.30 →
@@ -701,19 +702,19 @@ pub fn working_faces(levels: u32) -> usize {
 
 /// How long on the sphere M's faces may be before M is split flat once more (our
 /// addition): the 90th percentile over M's area of the longest chord of each face's sphere
-/// triangle ([`sphere_extent`]) may be at most twice the edge of an equilateral triangle of a 128-face base's
-/// area (2 × 0.476). Where M's faces are longer, a face of M spans more than a base patch
-/// and the map cannot bend inside it. Measured, in units of that edge, after the split to
-/// [`working_faces`] at level 5: at most 0.40 on the files of `../shared/meshes` (spot;
-/// decimated-knight.off 0.35 split twice), 0.88 on the stress shapes (the coil) and 0.90 on
-/// the outside meshes (penguin's cage); 3.2–3.7 on CAD cylinders whose caps are fanned from
-/// a rim vertex (`shapes::cad_cylinder`, 1,030 and 2,048 segments) and 3.2 on a CAD cube
-/// whose top alone is finely tessellated, which broke: 2,048 segments (8,188 faces) gave a
-/// Hausdorff distance of 23% and a patch-area CV of 4.7, 1,030 segments 6.7% and 1.6, the
-/// cube 1.37% and 2.0. Split until under the bound (once or twice), such cylinders of 64 to
-/// 2,048 segments and heights 0.5 to 10, and the cube, meet every fidelity goal. Counted
-/// over faces instead of area, the percentile missed the cube (most of its faces are in the
-/// top).
+/// triangle ([`sphere_extent`]) may be at most twice the edge of an equilateral triangle
+/// of a 128-face base's area (2 × 0.476). Where M's faces are longer, a face of M spans
+/// more than a base patch and the map cannot bend inside it. Measured, in units of that
+/// edge, after the split to [`working_faces`] at level 5: at most 0.40 on the files of
+/// `../shared/meshes` (spot; decimated-knight.off 0.35 split twice), 0.88 on the stress
+/// shapes (the coil) and 0.90 on the outside meshes (penguin's cage); 3.2–3.7 on CAD
+/// cylinders whose caps are fanned from a rim vertex (`shapes::cad_cylinder`, 1,030 and
+/// 2,048 segments) and 3.2 on a CAD cube whose top alone is finely tessellated, which broke:
+/// 2,048 segments (8,188 faces) gave a Hausdorff distance of 23% and a patch-area CV of 4.7,
+/// 1,030 segments 6.7% and 1.6, the cube 1.37% and 2.0. Split until under the bound (once
+/// or twice), such cylinders of 64 to 2,048 segments and heights 0.5 to 10, and the cube,
+/// meet every fidelity goal. Counted over faces instead of area, the percentile missed the
+/// cube (most of its faces are in the top).
 pub const MAX_SPHERE_EXTENT: f64 = 2.0 * 0.476_156_403_431_978_7;
 
 /// At most this many flat splits in all; an input still longer on the sphere is wrapped as
