@@ -363,7 +363,7 @@ pub fn remesh(
         let why = match spanned {
             Some(e) => format!(
                 "; its faces were long on the sphere (90th percentile {:.1} times a 128-face base's edge)",
-                2.0 * e / MAX_SPHERE_EXTENT
+                e / BASE_EDGE_ON_SPHERE
             ),
             None => String::new(),
         };
@@ -585,11 +585,7 @@ pub fn remesh(
     // estimated at its vertices.
     let thin_parts = (!opts.skip_metrics).then(|| {
         let parts = if refined > 0 {
-            let surface = mesh
-                .positions
-                .iter()
-                .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-                .collect();
+            let surface = crate::kernels::vec4s(&mesh.positions);
             ThinParts::measure(
                 &mesh,
                 &crate::kernels::bvh::MeshBvh::new(surface, &mesh.faces),
@@ -703,7 +699,7 @@ pub fn working_faces(levels: u32) -> usize {
 /// How long on the sphere M's faces may be before M is split flat once more (our
 /// addition): the 90th percentile over M's area of the longest chord of each face's sphere
 /// triangle ([`sphere_extent`]) may be at most twice the edge of an equilateral triangle
-/// of a 128-face base's area (2 × 0.476). Where M's faces are longer, a face of M spans
+/// of a 128-face base's area (2 × [`BASE_EDGE_ON_SPHERE`]). Where M's faces are longer, a face of M spans
 /// more than a base patch and the map cannot bend inside it. Measured, in units of that
 /// edge, after the split to [`working_faces`] at level 5: at most 0.40 on the files of
 /// `../shared/meshes` (spot; decimated-knight.off 0.35 split twice), 0.88 on the stress
@@ -715,7 +711,11 @@ pub fn working_faces(levels: u32) -> usize {
 /// or twice), such cylinders of 64 to 2,048 segments and heights 0.5 to 10, and the cube,
 /// meet every fidelity goal. Counted over faces instead of area, the percentile missed the
 /// cube (most of its faces are in the top).
-pub const MAX_SPHERE_EXTENT: f64 = 2.0 * 0.476_156_403_431_978_7;
+pub const MAX_SPHERE_EXTENT: f64 = 2.0 * BASE_EDGE_ON_SPHERE;
+
+/// The edge of an equilateral triangle of a 128-face base's area on the unit sphere,
+/// √(4 · 4π/128 / √3), the unit of [`MAX_SPHERE_EXTENT`].
+pub const BASE_EDGE_ON_SPHERE: f64 = 0.476_156_403_431_978_7;
 
 /// At most this many flat splits in all; an input still longer on the sphere is wrapped as
 /// it is.

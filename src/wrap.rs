@@ -38,7 +38,7 @@ use crate::kernels::{
     Kernels, MeshBvh, ProjectRay, RelaxParams, SurfacePoint, Vec4,
     relax::{MODE_SPHERE, MODE_SURFACE},
     sphere_eval::hinted,
-    walk,
+    vec4s, walk,
 };
 use crate::mesh::Topology;
 use crate::subdivide::{self, BaseParam};
@@ -240,15 +240,8 @@ pub struct Surfaces {
 
 impl Surfaces {
     pub fn new(mesh: &TriMesh, sphere: &[DVec3]) -> Self {
-        let surface: Vec<Vec4> = mesh
-            .positions
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-            .collect();
-        let sphere4: Vec<Vec4> = sphere
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-            .collect();
+        let surface = vec4s(&mesh.positions);
+        let sphere4 = vec4s(sphere);
         let (surface_bvh, sphere_bvh) = rayon::join(
             || MeshBvh::new(surface.clone(), &mesh.faces),
             || MeshBvh::new(sphere4, &mesh.faces),
@@ -275,10 +268,7 @@ impl Surfaces {
 
     /// F at points of the sphere, as positions on M (f64, for the base mesh stage).
     pub fn evaluate(&self, kernels: &dyn Kernels, pts: &[DVec3]) -> Vec<DVec3> {
-        let q: Vec<Vec4> = pts
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-            .collect();
+        let q = vec4s(pts);
         kernels
             .sphere_eval(&q, &self.sphere_bvh, &self.surface)
             .iter()
@@ -483,11 +473,7 @@ impl<'a> Wrapping<'a> {
     ) -> Result<Self> {
         let opts = opts_from_env(opts);
         let t0 = Instant::now();
-        let pre: Vec<Vec4> = base
-            .sphere
-            .iter()
-            .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-            .collect();
+        let pre = vec4s(&base.sphere);
         let points = kernels.sphere_eval(&pre, &surfaces.sphere_bvh, &surfaces.surface);
         if let Some(i) = points.iter().position(|p| p.hit == 0) {
             return Err(Error::Pipeline {

@@ -195,7 +195,7 @@ fn a_coarse_mesh_gets_equal_base_cells() {
 }
 
 /// A coarse input is split flat 1-to-4 before the sphere map until it has
-/// `remesh::working_faces(levels)` faces (1,000 up to level 4, 4^(levels+1) above): the
+/// `remesh::working_faces(levels)` faces (1,000 up to level 3, 4^(levels+1) from level 4): the
 /// report says how often, the input and its counts stay the original's, and every vertex of
 /// every level lies on the original surface (the split leaves it unchanged); an input as
 /// large is not split.

@@ -62,6 +62,14 @@ pub(crate) fn v4(a: glam::Vec3) -> Vec4 {
     [a.x, a.y, a.z, 0.0]
 }
 
+/// f64 points (positions of M, points of the sphere) as uploaded.
+pub(crate) fn vec4s(points: &[glam::DVec3]) -> Vec<Vec4> {
+    points
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
+        .collect()
+}
+
 /// The kernels a backend provides. The pipeline in [`crate::wrap`] calls only these, so a GPU
 /// backend replaces the CPU references without a second pipeline.
 pub trait Kernels: Sync {
