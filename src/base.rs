@@ -110,6 +110,10 @@ pub struct BaseMesh {
     pub cell_area_cv: f64,
     pub splits: usize,
     pub relax_steps: usize,
+    /// Where the growth with Delaunay flips missed `cv_target` at `max_faces` and the base
+    /// was grown again without them ([`build`]): the face count and cell-area CV the growth
+    /// with flips ended at.
+    pub flipped: Option<(usize, f64)>,
 }
 
 /// The regular icosahedron on the unit sphere, faces counter-clockwise seen from outside.
@@ -317,7 +321,48 @@ fn wrap_cover(on_m: &[DVec3], faces: &[[u32; 3]], area_m: f64) -> f64 {
 /// the sphere to M (the parameterization F); it is used to check that S0 wraps M: without a
 /// face count target, the base keeps growing while the cell areas vary too much or while S0
 /// covers less than `min_cover` of M's area (a base too coarse for the shape's protrusions).
+///
+/// Where the growth with Delaunay flips ([`BaseOptions::flip_rounds`]) reaches `max_faces`
+/// with the cell areas still unequal (CV over `cv_target`), it is grown again without flips,
+/// and that base is kept if its cells meet `cv_target` (our addition). A flip moves cell
+/// boundaries by whole triangles, and the relaxation after it did not always settle the areas
+/// again: a split then made them more unequal still, and the growth ran to `max_faces`.
+/// Measured on M as split flat for level 5, the growth with flips ended at 128 faces on 11
+/// of 30 meshes at hand (cell-area CV 0.11–3.3); without flips, 8 of those 11 met the target
+/// with 20 to 88 faces, e.g. a 20:1 ellipsoid of 5,120 faces (`shapes::ellipsoid`) 0.547 at
+/// 128 faces → 0.024 at 20, and decimated-knight.off 0.188 → 0.087 at 88. Scorpion, a
+/// control cage and the coil of the stress shapes did not (0.17, 0.15, 0.38) and keep the
+/// growth with flips; the other 19 grow as before.
 pub fn build(
+    mesh: &TriMesh,
+    sphere: &[DVec3],
+    opts: &BaseOptions,
+    eval: &dyn Fn(&[DVec3]) -> Vec<DVec3>,
+) -> BaseMesh {
+    let grown = grow(mesh, sphere, opts, eval);
+    let missed = opts.target_faces.is_none()
+        && grown.faces.len() + 2 > opts.max_faces
+        && grown.cell_area_cv > opts.cv_target;
+    if !missed || opts.flip_rounds == 0 {
+        return grown;
+    }
+    let plain_opts = BaseOptions {
+        flip_rounds: 0,
+        ..opts.clone()
+    };
+    let plain = grow(mesh, sphere, &plain_opts, eval);
+    if plain.cell_area_cv <= opts.cv_target {
+        BaseMesh {
+            flipped: Some((grown.faces.len(), grown.cell_area_cv)),
+            ..plain
+        }
+    } else {
+        grown
+    }
+}
+
+/// The growth of [`build`]: relaxation (and flips) and edge splits from the icosahedron.
+fn grow(
     mesh: &TriMesh,
     sphere: &[DVec3],
     opts: &BaseOptions,
@@ -359,6 +404,7 @@ pub fn build(
                 cell_area_cv: cv,
                 splits,
                 relax_steps,
+                flipped: None,
             };
         }
         let budget = match opts.target_faces {
@@ -779,6 +825,7 @@ pub fn build_sampled(
         cell_area_cv: cv,
         splits: 0,
         relax_steps: 0,
+        flipped: None,
     })
 }
 

@@ -97,6 +97,10 @@ pub struct Summary {
     pub base_splits: usize,
     /// Coefficient of variation of the base cells' areas on M, at the end of the base stage.
     pub base_cell_area_cv: f64,
+    /// Where the base written was grown again without Delaunay flips because the growth with
+    /// them ended at the face limit with unequal cells (`base::build`): the cell-area CV
+    /// that growth ended at. `None` otherwise.
+    pub base_flipped_cv: Option<f64>,
     /// Coefficient of variation of the areas of the base patches on S_m.
     pub patch_area_cv: f64,
     pub sphere_flips: usize,
@@ -580,6 +584,13 @@ pub fn remesh(
             timings.second_opinions = t.elapsed().as_secs_f64();
         }
     }
+    if let Some((faces, cv)) = base.flipped {
+        notes.push(format!(
+            "the base was grown without Delaunay flips: grown with them, its cells stayed unequal up to {faces} faces (area CV {cv:.2}); without them they are equal at {} faces (CV {:.2})",
+            base.faces.len(),
+            base.cell_area_cv
+        ));
+    }
     let t = Instant::now();
     // Measured on M itself: a flat split leaves the surface as it is but not the curvature
     // estimated at its vertices.
@@ -641,6 +652,7 @@ pub fn remesh(
         second_opinions,
         base_splits: base.splits,
         base_cell_area_cv: base.cell_area_cv,
+        base_flipped_cv: base.flipped.map(|(_, cv)| cv),
         patch_area_cv,
         sphere_flips: map.flips,
         sphere_distortion: map.distortion,
@@ -928,7 +940,10 @@ pub fn base_candidates(
         }
         BaseStrategy::Auto => {
             let grown = base::build(mesh, sphere, opts, eval);
-            let n = grown.faces.len();
+            // A grown base whose growth with flips ran to the face limit (and was grown again
+            // without them) gives the sampled base that limit's size: those are the shapes
+            // (knight, scorpion) where the larger sampled base won.
+            let n = grown.flipped.map_or(grown.faces.len(), |(faces, _)| faces);
             let mut out = vec![(BaseStrategy::Grow, grown)];
             // A sampled base of the grown one's size when that is a given target or at least
             // SAMPLED_FACES, else of SAMPLED_FACES (on the test meshes a small sampled base

@@ -184,6 +184,12 @@ fn a_coarse_mesh_gets_equal_base_cells() {
         "cube: base {} faces, cell CV {:.3}, patch CV {:.3}",
         s.base_faces, s.base_cell_area_cv, s.patch_area_cv
     );
+    assert_equal_base_cells(s);
+    assert!(s.patch_area_cv < 0.35, "{}", s.patch_area_cv);
+}
+
+/// The base stopped growing because its cells are near equal, not at the face limit.
+fn assert_equal_base_cells(s: &shrinkwrap::remesh::Summary) {
     let opts = BaseOptions::default();
     assert!(s.base_faces < opts.max_faces, "grew to {}", s.base_faces);
     assert!(
@@ -191,7 +197,32 @@ fn a_coarse_mesh_gets_equal_base_cells() {
         "{}",
         s.base_cell_area_cv
     );
-    assert!(s.patch_area_cv < 0.35, "{}", s.patch_area_cv);
+}
+
+/// An elongated mesh gets a small base with equal cells: on a 20:1 ellipsoid the growth with
+/// Delaunay flips kept its cells unequal up to the 128-face cap (cell-area CV 0.55), and the
+/// base is grown again without flips (`base::build`); the run says so in a note and the
+/// report.
+#[test]
+fn an_elongated_mesh_gets_equal_base_cells() {
+    let mesh = shapes::ellipsoid(glam::DVec3::new(20.0, 1.0, 1.0), 4);
+    let r = run_with(mesh, 3, BaseStrategy::Grow, None);
+    check_hierarchy("20:1 ellipsoid", &r);
+    let s = &r.summary;
+    eprintln!(
+        "20:1 ellipsoid: base {} faces, cell CV {:.3} (grown with flips: {:?}), patch CV {:.3}",
+        s.base_faces, s.base_cell_area_cv, s.base_flipped_cv, s.patch_area_cv
+    );
+    assert_equal_base_cells(s);
+    let flipped = s.base_flipped_cv.expect("grown again without flips");
+    assert!(flipped > BaseOptions::default().cv_target, "{flipped}");
+    assert!(
+        s.notes
+            .iter()
+            .any(|n| n.contains("grown without Delaunay flips")),
+        "{:?}",
+        s.notes
+    );
 }
 
 /// A coarse input is split flat 1-to-4 before the sphere map until it has
@@ -796,9 +827,11 @@ fn auto_base_choice_takes_the_best_candidate_and_resumes_exactly() {
 /// A result that misses a fidelity goal is weighed against other bases, finished as well:
 /// without them (`Options::skip_second_opinions`) the run writes the chosen base's result,
 /// which the report gives first; when another is kept, the levels are those of a run with
-/// that base alone (balanced where the balanced one is kept), bit for bit. At level 2 the four
-/// shapes miss a fidelity goal; the flat ellipsoid and the demo shape keep a larger base, one
-/// twisted ellipsoid its chosen base and the other the balanced one, so each way is checked.
+/// that base alone (balanced where the balanced one is kept), bit for bit, unless it is a base
+/// with intrinsic flips (a run alone would build it unflipped). At level 2 the five shapes
+/// miss a fidelity goal; the first ellipsoid and the demo shape keep a larger base, one
+/// twisted ellipsoid the runner-up and the other the balanced one, and the flatter ellipsoid
+/// its chosen base, so each way is checked.
 #[test]
 fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
     use glam::{DQuat, DVec3};
@@ -818,6 +851,10 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
         ("twisted ellipsoid", twisted(3.0)),
         ("more twisted ellipsoid", twisted(4.0)),
         ("demo", shapes::demo_shape()),
+        (
+            "flatter ellipsoid",
+            shapes::ellipsoid(DVec3::new(1.0, 0.5, 0.05), 3),
+        ),
     ] {
         let r = run(mesh.clone(), 2);
         check_hierarchy(name, &r);
@@ -865,10 +902,9 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
         if kept.flips == 0 {
             let alone = run_alone(mesh, 2, kept.strategy, kept.base_faces, kept.pinned, &r);
             assert_same_levels(&r, &alone);
-        } else {
-            // The flipped base is the choice's own; a run alone would build it unflipped.
-            assert_eq!(kept.role, FinishedRole::Balanced, "{name}");
         }
+        // A flipped base (intrinsic flips) is the choice's own: a run alone would build it
+        // unflipped, so only an unflipped one is compared with a run alone.
         assert!(
             r.summary
                 .notes
@@ -878,10 +914,10 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
             r.summary.notes
         );
     }
-    use FinishedRole::{Balanced, Chosen, LargerSampled};
+    use FinishedRole::{Balanced, Chosen, LargerSampled, RunnerUp};
     assert_eq!(
         kept_roles,
-        [LargerSampled, Chosen, Balanced, LargerSampled],
+        [LargerSampled, RunnerUp, Balanced, LargerSampled, Chosen],
         "each way is exercised"
     );
     // With one way of building the base there is no runner-up and no larger sampled base,
