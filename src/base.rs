@@ -341,7 +341,7 @@ pub fn build(
 ) -> BaseMesh {
     let grown = grow(mesh, sphere, opts, eval);
     let missed = opts.target_faces.is_none()
-        && grown.faces.len() + 2 > opts.max_faces
+        && at_face_limit(grown.faces.len(), opts)
         && grown.cell_area_cv > opts.cv_target;
     if !missed || opts.flip_rounds == 0 {
         return grown;
@@ -359,6 +359,12 @@ pub fn build(
     } else {
         grown
     }
+}
+
+/// Whether a growth without a face target stops at `faces` for the face limit: one more
+/// split (two faces) would pass `max_faces`.
+fn at_face_limit(faces: usize, opts: &BaseOptions) -> bool {
+    faces + 2 > opts.max_faces
 }
 
 /// The growth of [`build`]: relaxation (and flips) and edge splits from the icosahedron.
@@ -393,7 +399,7 @@ fn grow(
         let cv = coefficient_of_variation(&areas);
         let want_more = match opts.target_faces {
             Some(t) => faces.len() < t,
-            None if faces.len() + 2 > opts.max_faces => false,
+            None if at_face_limit(faces.len(), opts) => false,
             None if cv > opts.cv_target => true,
             None => wrap_cover(&eval(&pts), &faces, area_m) < opts.min_cover,
         };
