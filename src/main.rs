@@ -215,9 +215,9 @@ struct Common {
     no_snap: bool,
     /// Write the chosen base's result even when it misses a fidelity goal (Hausdorff distance
     /// over 1% of the diagonal, RMS over 0.1%, or patch-area CV over 0.35). By default the
-    /// base choice's runner-up is then finished as well, and a sampled base of 128 faces if a
-    /// goal is still missed; the result meeting the most goals is written (the report's
-    /// `second_opinions`).
+    /// base choice's runner-up is then finished as well, then the best base so far without its
+    /// intrinsic flips (where it has some), and a sampled base of 128 faces if a goal is still
+    /// missed; the result meeting the most goals is written (the report's `second_opinions`).
     #[arg(long)]
     no_second_opinion: bool,
     /// Memory the run may use, in GiB [default: what the system has available]. A run whose
@@ -920,6 +920,9 @@ fn print_summary(result: &Remeshed, output: &Path) {
             format!("{built}, runner-up of {n} candidates, kept on second opinion")
         }
         (Some(FinishedRole::LargerSampled), _) => format!("{built}, kept on second opinion"),
+        (Some(FinishedRole::Unflipped), _) => {
+            format!("{built}, without its intrinsic flips on second opinion")
+        }
         (Some(FinishedRole::Balanced), _) => {
             format!("{built}, finished again with patch balancing on second opinion")
         }

@@ -88,7 +88,8 @@ pub struct Summary {
     /// fidelity goals as the chosen candidate's probe.
     pub repair_probe: Option<BaseCandidate>,
     /// When the chosen base's result missed a fidelity goal on the finest level: that result
-    /// and the others finished after it (the base choice's runner-up, then a sampled base of
+    /// and the others finished after it (the base choice's runner-up, then the best so far
+    /// without its intrinsic flips, then a sampled base of
     /// [`LARGER_SAMPLED_FACES`] faces, then the best of these with patch balancing
     /// ([`PATCH_BALANCE`]), each while a goal was still missed), `kept` marking
     /// the one written. Empty when the chosen base met every fidelity goal, or when there was
@@ -238,6 +239,10 @@ pub enum FinishedRole {
     /// The best base so far, finished again with patch balancing in the sphere domain
     /// ([`PATCH_BALANCE`], `WrapOptions::patch_balance`).
     Balanced,
+    /// The best base so far as it was built, where the base choice had flipped it
+    /// ([`base::intrinsic_flips`]): the flips are chosen by the angles at the probe level,
+    /// and they can cost distance on the finest.
+    Unflipped,
 }
 
 impl FinishedRole {
@@ -247,6 +252,7 @@ impl FinishedRole {
             FinishedRole::RunnerUp => "the runner-up base",
             FinishedRole::LargerSampled => "a larger base",
             FinishedRole::Balanced => "the best base so far, balanced",
+            FinishedRole::Unflipped => "the best base so far without its flips",
         }
     }
 }
@@ -413,6 +419,7 @@ pub fn remesh(
         candidates: base_candidates,
         repair_probe,
         mut runner_up,
+        as_built: mut base_as_built,
     } = choose_base(&work, kernels, &surfaces, candidates, &opts.wrap, progress)?;
     timings.base_choice = t.elapsed().as_secs_f64();
     crate::memory::check(
@@ -451,7 +458,8 @@ pub fn remesh(
     timings.metrics = t.elapsed().as_secs_f64();
 
     // A result that misses a fidelity goal gets second opinions: the base choice's runner-up,
-    // then a larger sampled base, then the best of these balanced, each finished while a goal
+    // then the best so far as built (without the choice's intrinsic flips), then a larger
+    // sampled base, then the best of these balanced, each finished while a goal
     // is still missed; the result meeting the most goals is kept.
     let mut second_opinions = Vec::new();
     if !opts.skip_second_opinions
@@ -475,6 +483,7 @@ pub fn remesh(
             .max();
         for role in [
             FinishedRole::RunnerUp,
+            FinishedRole::Unflipped,
             FinishedRole::LargerSampled,
             FinishedRole::Balanced,
         ] {
@@ -488,6 +497,14 @@ pub fn remesh(
                     strategy: base_strategy,
                     pinned: base_pinned,
                     flips: base_flips,
+                    as_built: None,
+                }),
+                FinishedRole::Unflipped => base_as_built.take().map(|b| OtherBase {
+                    base: b,
+                    strategy: base_strategy,
+                    pinned: base_pinned,
+                    flips: 0,
+                    as_built: None,
                 }),
                 _ if opts.base.strategy == BaseStrategy::Auto
                     && opts.base.target_faces.is_none()
@@ -499,6 +516,7 @@ pub fn remesh(
                             strategy: BaseStrategy::Sample,
                             pinned: false,
                             flips: 0,
+                            as_built: None,
                         },
                     )
                 }
@@ -570,6 +588,7 @@ pub fn remesh(
                     .for_each(|f| f.kept = false);
                 hierarchy = other_hierarchy;
                 base = other.base;
+                base_as_built = other.as_built;
                 base_strategy = other.strategy;
                 base_pinned = pinned;
                 base_flips = other.flips;
@@ -969,6 +988,8 @@ pub struct BaseChoice<'a> {
     /// The best of the other candidates, finished as well when the winner misses a fidelity
     /// goal on the finest level ([`Summary::second_opinions`]).
     pub runner_up: Option<OtherBase>,
+    /// The winner's base before its intrinsic flips, where it has some.
+    pub as_built: Option<BaseMesh>,
 }
 
 /// A base to finish besides the chosen one ([`Summary::second_opinions`]): the candidate
@@ -980,6 +1001,8 @@ pub struct OtherBase {
     pub strategy: BaseStrategy,
     pub pinned: bool,
     pub flips: usize,
+    /// The base before its intrinsic flips, where it has some.
+    pub as_built: Option<BaseMesh>,
 }
 
 /// Shrink-wrap every candidate base to the probe level and keep the best among those whose
@@ -1050,6 +1073,7 @@ pub fn choose_base<'a>(
             candidates: Vec::new(),
             repair_probe: None,
             runner_up: None,
+            as_built: None,
         });
     }
     let reference = metrics::ClosestPoint::new(mesh);
@@ -1100,6 +1124,8 @@ pub fn choose_base<'a>(
         })
         .collect::<Result<Vec<_>>>()?;
     let (mut measured, mut runs): (Vec<_>, Vec<_>) = probed.into_iter().unzip();
+    // Each run's base before its intrinsic flips, where it was flipped.
+    let mut as_built: Vec<Option<BaseMesh>> = vec![None; count];
     // A candidate that misses the shape goal at the probe level is flipped towards an
     // intrinsic Delaunay triangulation of its patches and probed again; the flipped base takes
     // its place if it meets as many goals, is better shaped and keeps its patch areas within
@@ -1130,7 +1156,9 @@ pub fn choose_base<'a>(
         {
             c.flips = flips;
             measured[i] = c;
-            runs[i] = (w, flipped, runs[i].2);
+            let strategy = runs[i].2;
+            let (_, before, _) = std::mem::replace(&mut runs[i], (w, flipped, strategy));
+            as_built[i] = Some(before);
         }
     }
     // Which candidate each run descends from (the pinned probe below is the winner's base).
@@ -1166,6 +1194,7 @@ pub fn choose_base<'a>(
             && c.patch_cv < measured[best].patch_cv;
         measured.push(c);
         runs.push((w, base, strategy));
+        as_built.push(as_built[best].clone());
         origin.push(origin[best]);
         if better {
             best = measured.len() - 1;
@@ -1181,8 +1210,10 @@ pub fn choose_base<'a>(
             strategy: runs[i].2,
             pinned: measured[i].pinned,
             flips: measured[i].flips,
+            as_built: as_built[i].clone(),
         });
     let (mut w, base, strategy) = runs.swap_remove(best);
+    let as_built = as_built.swap_remove(best);
     drop(runs);
     // The probes ran with the repair on the finest level only. The winner is probed once
     // more with the repair after every level, which goes on if it meets as many goals: the
@@ -1210,6 +1241,7 @@ pub fn choose_base<'a>(
         candidates: measured,
         repair_probe,
         runner_up,
+        as_built,
     })
 }
 

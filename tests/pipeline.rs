@@ -794,6 +794,22 @@ fn check_second_opinions(
                     "{name}: the balanced base is not the best one before it"
                 );
             }
+            FinishedRole::Unflipped => {
+                assert!(
+                    i == 1 || (i == 2 && f[1].role == FinishedRole::RunnerUp),
+                    "{name}: the unflipped base comes after the chosen one and the runner-up"
+                );
+                let b = &f[best_of(i)];
+                assert!(
+                    b.flips > 0,
+                    "{name}: unflipped, but the best before it had no flips"
+                );
+                assert_eq!(
+                    (f[i].strategy, f[i].base_faces, f[i].pinned, f[i].flips),
+                    (b.strategy, b.base_faces, b.pinned, 0),
+                    "{name}: the unflipped base is not the best one before it, as built"
+                );
+            }
             FinishedRole::Chosen => panic!("{name}: the chosen base twice"),
         }
     }
@@ -846,6 +862,7 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
         twisted
     };
     let mut kept_roles = Vec::new();
+    let mut unflipped = 0;
     for (name, mesh) in [
         ("ellipsoid", shapes::ellipsoid(DVec3::new(1.0, 0.5, 0.1), 3)),
         ("twisted ellipsoid", twisted(3.0)),
@@ -877,6 +894,25 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
                 .collect::<Vec<_>>()
         );
         kept_roles.push(kept.role);
+        // The base finished without its flips is the one its way builds alone.
+        for u in f.iter().filter(|x| x.role == FinishedRole::Unflipped) {
+            let mut opts = Options::default();
+            opts.wrap.levels = 2;
+            opts.wrap.pin_base = u.pinned;
+            opts.skip_second_opinions = true;
+            opts.base.strategy = u.strategy;
+            if u.strategy == BaseStrategy::Sample {
+                opts.base.target_faces = Some(u.base_faces);
+            }
+            let alone =
+                shrinkwrap::remesh(mesh.clone(), &opts, &CpuKernels, &|_, _, _| {}).unwrap();
+            assert_eq!(
+                alone.summary.goals(),
+                u.goals,
+                "{name}: the unflipped base is not the one built alone"
+            );
+            unflipped += 1;
+        }
 
         let mut opts = Options::default();
         opts.wrap.levels = 2;
@@ -920,6 +956,7 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
         [LargerSampled, RunnerUp, Balanced, LargerSampled, Chosen],
         "each way is exercised"
     );
+    assert!(unflipped > 0, "no base was finished without its flips");
     // With one way of building the base there is no runner-up and no larger sampled base,
     // only the same base balanced.
     let r = run_with(shapes::demo_shape(), 2, BaseStrategy::Grow, None);
