@@ -88,10 +88,10 @@ pub struct Summary {
     /// fidelity goals as the chosen candidate's probe.
     pub repair_probe: Option<BaseCandidate>,
     /// When the chosen base's result missed a fidelity goal on the finest level: that result
-    /// and the others finished after it (the base choice's runner-up, then the best so far
-    /// without its intrinsic flips, then a sampled base of
+    /// and the others finished after it (the base choice's runner-up, then a sampled base of
     /// [`LARGER_SAMPLED_FACES`] faces, then the best of these with patch balancing
-    /// ([`PATCH_BALANCE`]), each while a goal was still missed), `kept` marking
+    /// ([`PATCH_BALANCE`]), then the best so far without its intrinsic flips, each while a
+    /// goal was still missed), `kept` marking
     /// the one written. Empty when the chosen base met every fidelity goal, or when there was
     /// no other base to finish.
     pub second_opinions: Vec<FinishedBase>,
@@ -458,9 +458,9 @@ pub fn remesh(
     timings.metrics = t.elapsed().as_secs_f64();
 
     // A result that misses a fidelity goal gets second opinions: the base choice's runner-up,
-    // then the best so far as built (without the choice's intrinsic flips), then a larger
-    // sampled base, then the best of these balanced, each finished while a goal
-    // is still missed; the result meeting the most goals is kept.
+    // then a larger sampled base, then the best of these balanced, then the best so far as
+    // built (without the choice's intrinsic flips), each finished while a goal is still
+    // missed; the result meeting the most goals is kept.
     let mut second_opinions = Vec::new();
     if !opts.skip_second_opinions
         && goals.distances.is_some()
@@ -483,9 +483,9 @@ pub fn remesh(
             .max();
         for role in [
             FinishedRole::RunnerUp,
-            FinishedRole::Unflipped,
             FinishedRole::LargerSampled,
             FinishedRole::Balanced,
+            FinishedRole::Unflipped,
         ] {
             if goals.fidelity_met() == FinestGoals::FIDELITY {
                 break;
@@ -497,7 +497,7 @@ pub fn remesh(
                     strategy: base_strategy,
                     pinned: base_pinned,
                     flips: base_flips,
-                    as_built: None,
+                    as_built: base_as_built.clone(),
                 }),
                 FinishedRole::Unflipped => base_as_built.take().map(|b| OtherBase {
                     base: b,

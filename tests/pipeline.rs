@@ -771,9 +771,11 @@ fn check_second_opinions(
             }
             FinishedRole::LargerSampled => {
                 assert!(
-                    i == f.len() - 1
-                        || (i == f.len() - 2 && f[i + 1].role == FinishedRole::Balanced),
-                    "{name}: the larger sampled base comes last but for the balanced one"
+                    f[i + 1..].iter().all(|x| matches!(
+                        x.role,
+                        FinishedRole::Balanced | FinishedRole::Unflipped
+                    )),
+                    "{name}: the larger sampled base comes last but for the balanced and unflipped ones"
                 );
                 assert_eq!(f[i].strategy, BaseStrategy::Sample, "{name}");
                 assert_eq!(f[i].base_faces, LARGER_SAMPLED_FACES, "{name}");
@@ -786,7 +788,11 @@ fn check_second_opinions(
                 );
             }
             FinishedRole::Balanced => {
-                assert_eq!(i, f.len() - 1, "{name}: the balanced base comes last");
+                assert!(
+                    i == f.len() - 1
+                        || (i == f.len() - 2 && f[i + 1].role == FinishedRole::Unflipped),
+                    "{name}: the balanced base comes last but for the unflipped one"
+                );
                 let b = &f[best_of(i)];
                 assert_eq!(
                     (f[i].strategy, f[i].base_faces, f[i].pinned, f[i].flips),
@@ -795,10 +801,7 @@ fn check_second_opinions(
                 );
             }
             FinishedRole::Unflipped => {
-                assert!(
-                    i == 1 || (i == 2 && f[1].role == FinishedRole::RunnerUp),
-                    "{name}: the unflipped base comes after the chosen one and the runner-up"
-                );
+                assert_eq!(i, f.len() - 1, "{name}: the unflipped base comes last");
                 let b = &f[best_of(i)];
                 assert!(
                     b.flips > 0,
