@@ -924,6 +924,9 @@ fn print_summary(result: &Remeshed, output: &Path) {
         (Some(FinishedRole::Unflipped), _) => {
             format!("{built}, without its intrinsic flips on second opinion")
         }
+        (Some(FinishedRole::Covered), _) => {
+            format!("{built}, finished again with the input's long edges covered on second opinion")
+        }
         (Some(FinishedRole::Balanced), _) => {
             format!("{built}, finished again with patch balancing on second opinion")
         }

@@ -83,6 +83,10 @@ pub struct Summary {
     /// γ of the patch balancing the written result was made with (`WrapOptions::patch_balance`;
     /// [`PATCH_BALANCE`] where the second opinion [`FinishedRole::Balanced`] was kept).
     pub patch_balance: f32,
+    /// Whether the points along M's long edges were kept under the coverage bound in the
+    /// written result (`WrapOptions::cover_edges`; true where the second opinion
+    /// [`FinishedRole::Covered`] was kept).
+    pub cover_edges: bool,
     /// The chosen base probed with the repair after every level, when there was a choice
     /// and the option was on; the repair is kept on every level if this meets as many
     /// fidelity goals as the chosen candidate's probe.
@@ -243,6 +247,10 @@ pub enum FinishedRole {
     /// ([`base::intrinsic_flips`]): the flips are chosen by the angles at the probe level,
     /// and they can cost distance on the finest.
     Unflipped,
+    /// The best base so far, finished again with the points along M's long edges under the
+    /// coverage bound as well (`WrapOptions::cover_edges`), where the Hausdorff goal is still
+    /// missed and M has edges longer than the finest level's.
+    Covered,
 }
 
 impl FinishedRole {
@@ -253,6 +261,7 @@ impl FinishedRole {
             FinishedRole::LargerSampled => "a larger base",
             FinishedRole::Balanced => "the best base so far, balanced",
             FinishedRole::Unflipped => "the best base so far without its flips",
+            FinishedRole::Covered => "the best base so far, with M's long edges covered",
         }
     }
 }
@@ -398,7 +407,13 @@ pub fn remesh(
 
     let t = Instant::now();
     progress("base mesh", 0, 1);
-    let surfaces = Surfaces::new(&work, &map.points);
+    let mut surfaces = Surfaces::new(&work, &map.points);
+    // Points along M's edges longer than the finest level's edges would be, on the largest
+    // default base, for the second opinion that keeps them covered too.
+    if !opts.skip_second_opinions {
+        let finest = (LARGER_SAMPLED_FACES as f64) * 4f64.powi(opts.wrap.levels as i32);
+        surfaces.cover_edges((4.0 * work.area() / (3f64.sqrt() * finest)).sqrt() as f32);
+    }
     let candidates = base_candidates(&work, &map.points, &opts.base, &|pts| {
         surfaces.evaluate(kernels, pts)
     });
@@ -431,6 +446,7 @@ pub fn remesh(
     let mut base_pinned = wrapping.opts.pin_base;
     let mut repair_every_level = wrapping.opts.repair_every_level;
     let mut patch_balance = wrapping.opts.patch_balance;
+    let mut cover_edges = wrapping.opts.cover_edges;
     let snap = wrapping.opts.snaps();
     let mut base_flips = base_candidates
         .iter()
@@ -486,6 +502,7 @@ pub fn remesh(
             FinishedRole::LargerSampled,
             FinishedRole::Balanced,
             FinishedRole::Unflipped,
+            FinishedRole::Covered,
         ] {
             if goals.fidelity_met() == FinestGoals::FIDELITY {
                 break;
@@ -499,6 +516,19 @@ pub fn remesh(
                     flips: base_flips,
                     as_built: base_as_built.clone(),
                 }),
+                FinishedRole::Covered
+                    if goals.hausdorff() > HAUSDORFF_GOAL
+                        && surfaces.cover.len() > surfaces.surface.len() =>
+                {
+                    Some(OtherBase {
+                        base: base.clone(),
+                        strategy: base_strategy,
+                        pinned: base_pinned,
+                        flips: base_flips,
+                        as_built: None,
+                    })
+                }
+                FinishedRole::Covered => None,
                 FinishedRole::Unflipped => base_as_built.take().map(|b| OtherBase {
                     base: b,
                     strategy: base_strategy,
@@ -546,6 +576,11 @@ pub fn remesh(
                 wrap_opts.repair_every_level = repair_every_level;
                 wrap_opts.patch_balance = PATCH_BALANCE;
             }
+            if role == FinishedRole::Covered {
+                wrap_opts.repair_every_level = repair_every_level;
+                wrap_opts.patch_balance = patch_balance;
+                wrap_opts.cover_edges = true;
+            }
             // The result in hand stands whatever happens to a second opinion.
             let mut w = match Wrapping::new(kernels, &surfaces, &other.base, &wrap_opts) {
                 Ok(w) => w,
@@ -562,10 +597,11 @@ pub fn remesh(
             w.advance_to(wrap_opts.levels, &|_, done, total| {
                 progress(&stage, done, total)
             });
-            let (pinned, every_level, balance) = (
+            let (pinned, every_level, balance, covered) = (
                 w.opts.pin_base,
                 w.opts.repair_every_level,
                 w.opts.patch_balance,
+                w.opts.cover_edges,
             );
             let other_hierarchy = w.finish();
             progress("metrics", 0, 1);
@@ -594,6 +630,7 @@ pub fn remesh(
                 base_flips = other.flips;
                 repair_every_level = every_level;
                 patch_balance = balance;
+                cover_edges = covered;
                 goals = other_goals;
             }
         }
@@ -667,6 +704,7 @@ pub fn remesh(
         snap,
         repair_every_level,
         patch_balance,
+        cover_edges,
         repair_probe,
         second_opinions,
         base_splits: base.splits,

@@ -135,8 +135,9 @@ pub struct WrapOptions {
     /// uncovered: corners, tips (see [`snap`]). Default true.
     pub snap: bool,
     /// Coverage bound of the surface relaxation and the repair, relative to M's diagonal
-    /// (our addition). Every vertex of M belongs to the face of S whose sphere pre-image holds
-    /// its own pre-image; a move of a vertex of S is taken only if the sum, over the vertices
+    /// (our addition). Every vertex of M (with `cover_edges`, every point of
+    /// [`Surfaces::cover`]) belongs to the face of S whose sphere pre-image holds its own
+    /// pre-image; a move of a vertex of S is taken only if the sum, over the vertices
     /// of M its faces own, of the squared excess of their distance to their face over this
     /// bound does not grow. Tangential relaxation otherwise slides S off thin protrusions
     /// (level 5: armadillo Hausdorff 4.2% → 1.8%, horse 8.4% → 1.2% with the bound at 0.005;
@@ -154,6 +155,12 @@ pub struct WrapOptions {
     /// 0.415, but the choice among the bases then changed on horse and armadillo, whose
     /// Hausdorff distances grew. Default 0.
     pub patch_balance: f32,
+    /// Keep the points along M's long edges ([`Surfaces::cover_edges`]) under the coverage
+    /// bound too, not only M's vertices, and let a snap that cannot move a corner all the way
+    /// onto a vertex of M move it part of the way (our addition). Used by the second opinion
+    /// `remesh::FinishedRole::Covered`. Measured at level 5: the 0.2% plate's Hausdorff
+    /// distance 1.18% → 0.69% (its rim lies between M's vertices). Default false.
+    pub cover_edges: bool,
 }
 
 impl Default for WrapOptions {
@@ -176,6 +183,7 @@ impl Default for WrapOptions {
             sphere_fidelity: true,
             fidelity: 0.003,
             patch_balance: 0.0,
+            cover_edges: false,
         }
     }
 }
@@ -236,6 +244,11 @@ pub struct Surfaces {
     pub adjacency: Vec<[u32; 4]>,
     /// Length of M's bounding-box diagonal.
     pub diagonal: f32,
+    /// The points of M the coverage bound keeps near S ([`WrapOptions::fidelity`]): M's
+    /// vertices, then points along M's edges that are longer than the finest level's edges
+    /// ([`Surfaces::cover_edges`]); positions on M and their sphere pre-images.
+    pub cover: Vec<Vec4>,
+    pub cover_sphere: Vec<Vec4>,
 }
 
 impl Surfaces {
@@ -258,11 +271,46 @@ impl Surfaces {
         );
         Self {
             diagonal: (hi - lo).length(),
+            cover: surface.clone(),
+            cover_sphere: sphere_bvh.vertices.clone(),
             surface,
             surface_bvh,
             sphere_bvh,
             normals,
             adjacency,
+        }
+    }
+
+    /// Adds points along every edge of M longer than `spacing` to the coverage set, evenly
+    /// spaced no farther apart than `spacing`. Where M is coarser than S's finest level, S
+    /// can cut across an edge of M between its vertices, the rim of a thin plate or a
+    /// knife edge, while every vertex of M stays covered.
+    pub fn cover_edges(&mut self, spacing: f32) {
+        self.cover.truncate(self.surface.len());
+        self.cover_sphere.truncate(self.surface.len());
+        if spacing.is_nan() || spacing <= 0.0 {
+            return;
+        }
+        let mut edges: Vec<(u32, u32)> = self
+            .surface_bvh
+            .faces
+            .iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .map(|(a, b)| (a.min(b), a.max(b)))
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        let (p, s) = (&self.surface, &self.sphere_bvh.vertices);
+        for (a, b) in edges {
+            let (a, b) = (a as usize, b as usize);
+            let len = (v3(p[b]) - v3(p[a])).length();
+            let k = (len / spacing).ceil() as usize;
+            for i in 1..k {
+                let t = i as f32 / k as f32;
+                self.cover.push(v4(v3(p[a]) * (1.0 - t) + v3(p[b]) * t));
+                self.cover_sphere
+                    .push(v4((v3(s[a]) * (1.0 - t) + v3(s[b]) * t).normalize()));
+            }
         }
     }
 
@@ -329,6 +377,9 @@ struct Level {
     /// Vertices that do not move: those of S0 under `WrapOptions::pin_base`, and those
     /// snapped onto M's corners and tips ([`snap`], on the finest level) in an earlier round.
     held: Vec<bool>,
+    /// How many points of [`Surfaces::cover`] the coverage bound keeps: M's vertices, or all
+    /// (`WrapOptions::cover_edges`).
+    cover: usize,
 }
 
 impl Level {
@@ -349,6 +400,7 @@ impl Level {
         }
         Self {
             held: vec![false; points.len()],
+            cover: 0,
             fan_face,
             faces,
             topo,
@@ -400,6 +452,15 @@ impl WrapOptions {
     pub fn snaps(&self) -> bool {
         self.snap && self.fidelity > 0.0
     }
+
+    /// How many points of [`Surfaces::cover`] the coverage bound keeps (see `cover_edges`).
+    fn cover(&self, surfaces: &Surfaces) -> usize {
+        if self.cover_edges {
+            surfaces.cover.len()
+        } else {
+            surfaces.surface.len()
+        }
+    }
 }
 
 /// Tuning hook for experiments: `SHRINKWRAP_WRAP=key=value,...` overrides options.
@@ -427,6 +488,7 @@ fn opts_from_env(opts: &WrapOptions) -> WrapOptions {
                 "snap" => o.snap = x > 0.0,
                 "sphere_fidelity" => o.sphere_fidelity = x > 0.0,
                 "patch_balance" => o.patch_balance = x as f32,
+                "cover_edges" => o.cover_edges = x > 0.0,
                 _ => {}
             }
         }
@@ -482,6 +544,7 @@ impl<'a> Wrapping<'a> {
             });
         }
         let mut level = Level::new(base.faces.clone(), points, pre);
+        level.cover = opts.cover(surfaces);
         shape_sweeps(kernels, surfaces, &mut level, &opts);
         let base_vertices = level.points.len();
         let param = BaseParam::base(level.points.len(), &level.faces);
@@ -563,6 +626,7 @@ impl<'a> Wrapping<'a> {
         let coarse_held = level.held;
         let mut level = Level::new(split.faces, points, pre);
         level.held[..coarse_held.len()].copy_from_slice(&coarse_held);
+        level.cover = opts.cover(surfaces);
         if opts.pin_base {
             level.held[..self.base_vertices].fill(true);
         }
@@ -821,7 +885,7 @@ fn relax_sphere(
     let mut rejected = 0;
     let tau = fidelity * surfaces.diagonal;
     let mut owner = if fidelity > 0.0 {
-        locate(kernels, surfaces, level)
+        locate_cover(kernels, surfaces, level)
     } else {
         Vec::new()
     };
@@ -951,7 +1015,7 @@ fn relax_surface(
     let leash = opts.surface_leash;
     let tau = opts.fidelity * surfaces.diagonal;
     let mut owner = if opts.fidelity > 0.0 {
-        locate(kernels, surfaces, level)
+        locate_cover(kernels, surfaces, level)
     } else {
         Vec::new()
     };
@@ -1131,10 +1195,23 @@ type Reassigned = Vec<(u32, u32, f32)>;
 /// For each vertex of M, the face of S whose sphere pre-image holds the vertex's own
 /// (`NO_FACE` where none was found).
 fn locate(kernels: &dyn Kernels, surfaces: &Surfaces, level: &Level) -> Vec<u32> {
+    locate_points(kernels, &surfaces.sphere_bvh.vertices, level)
+}
+
+/// The face of S owning each point of the coverage set ([`Surfaces::cover`]).
+fn locate_cover(kernels: &dyn Kernels, surfaces: &Surfaces, level: &Level) -> Vec<u32> {
+    let count = level
+        .cover
+        .clamp(surfaces.surface.len(), surfaces.cover_sphere.len());
+    locate_points(kernels, &surfaces.cover_sphere[..count], level)
+}
+
+/// The face of S whose sphere pre-image holds each of `sphere` (NO_FACE where none does).
+fn locate_points(kernels: &dyn Kernels, sphere: &[Vec4], level: &Level) -> Vec<u32> {
     let bvh = MeshBvh::new(level.pre.clone(), &level.faces);
     let positions = level.positions();
     kernels
-        .sphere_eval(&surfaces.sphere_bvh.vertices, &bvh, &positions)
+        .sphere_eval(sphere, &bvh, &positions)
         .iter()
         .map(|h| {
             if h.hit == 1 {
@@ -1146,7 +1223,8 @@ fn locate(kernels: &dyn Kernels, surfaces: &Surfaces, level: &Level) -> Vec<u32>
         .collect()
 }
 
-/// Distance from each vertex of M to the flat face of S that owns it (0 where none does).
+/// Distance from each point of the coverage set to the flat face of S that owns it (0 where
+/// none does).
 fn owner_errors(surfaces: &Surfaces, level: &Level, owner: &[u32]) -> Vec<f32> {
     owner
         .par_iter()
@@ -1157,7 +1235,7 @@ fn owner_errors(surfaces: &Surfaces, level: &Level, owner: &[u32]) -> Vec<f32> {
             }
             let t = level.faces[f as usize];
             point_triangle_distance(
-                v3(surfaces.surface[m]),
+                v3(surfaces.cover[m]),
                 pos(&level.points[t[0] as usize]),
                 pos(&level.points[t[1] as usize]),
                 pos(&level.points[t[2] as usize]),
@@ -1256,8 +1334,8 @@ fn coverage_move(
     if (lo..hi).all(|k| owned_by(k).is_empty()) {
         return Some(Vec::new());
     }
-    let sp = &surfaces.sphere_bvh.vertices;
-    let mp = &surfaces.surface;
+    let sp = &surfaces.cover_sphere;
+    let mp = &surfaces.cover;
     let to_pos = pos(to);
     // Only v's corner moves: a face's distance to a point grows by at most this.
     let moved = (to_pos - pos(&level.points[v])).length();
@@ -1581,7 +1659,7 @@ fn optimize_sphere(
         return 0;
     }
     let mut owner = match fidelity {
-        Some(_) => locate(kernels, surfaces, level),
+        Some(_) => locate_cover(kernels, surfaces, level),
         None => Vec::new(),
     };
     let mut err = owner_errors(surfaces, level, &owner);

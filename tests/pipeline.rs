@@ -225,6 +225,35 @@ fn an_elongated_mesh_gets_equal_base_cells() {
     );
 }
 
+/// The rim of a plate 0.2% thick lies along the input's edges, between its vertices: with
+/// the coverage bound on the vertices alone, every base's result cuts the rim by more than
+/// the Hausdorff goal, and the second opinion that keeps points along the long edges covered
+/// too (`WrapOptions::cover_edges`) meets it (measured: 1.17% at best → 0.69%).
+#[test]
+fn a_thin_plates_rim_stays_covered() {
+    use shrinkwrap::remesh::{FinishedRole, HAUSDORFF_GOAL};
+    let plate = shapes::ellipsoid(glam::DVec3::new(1.0, 1.0, 0.002), 4);
+    let r = run(plate, 5);
+    check_hierarchy("plate", &r);
+    let s = &r.summary;
+    let f = &s.second_opinions;
+    let h = |x: &shrinkwrap::remesh::FinishedBase| x.goals.distances.expect("measured").hausdorff;
+    eprintln!(
+        "plate: {:?}",
+        f.iter()
+            .map(|x| (x.role, x.base_faces, h(x), x.kept))
+            .collect::<Vec<_>>()
+    );
+    let covered = f.last().expect("second opinions");
+    assert_eq!(covered.role, FinishedRole::Covered);
+    assert!(covered.kept && s.cover_edges);
+    assert!(h(covered) <= HAUSDORFF_GOAL, "{}", h(covered));
+    assert_eq!(s.distances.expect("measured").hausdorff, h(covered));
+    for x in &f[..f.len() - 1] {
+        assert!(h(x) > HAUSDORFF_GOAL, "{:?} met the goal first", x.role);
+    }
+}
+
 /// A coarse input is split flat 1-to-4 before the sphere map until it has
 /// `remesh::working_faces(levels)` faces (1,000 up to level 3, 4^(levels+1) from level 4): the
 /// report says how often, the input and its counts stay the original's, and every vertex of
@@ -773,9 +802,9 @@ fn check_second_opinions(
                 assert!(
                     f[i + 1..].iter().all(|x| matches!(
                         x.role,
-                        FinishedRole::Balanced | FinishedRole::Unflipped
+                        FinishedRole::Balanced | FinishedRole::Unflipped | FinishedRole::Covered
                     )),
-                    "{name}: the larger sampled base comes last but for the balanced and unflipped ones"
+                    "{name}: the larger sampled base comes last but for the balanced, unflipped and covered ones"
                 );
                 assert_eq!(f[i].strategy, BaseStrategy::Sample, "{name}");
                 assert_eq!(f[i].base_faces, LARGER_SAMPLED_FACES, "{name}");
@@ -789,9 +818,10 @@ fn check_second_opinions(
             }
             FinishedRole::Balanced => {
                 assert!(
-                    i == f.len() - 1
-                        || (i == f.len() - 2 && f[i + 1].role == FinishedRole::Unflipped),
-                    "{name}: the balanced base comes last but for the unflipped one"
+                    f[i + 1..]
+                        .iter()
+                        .all(|x| matches!(x.role, FinishedRole::Unflipped | FinishedRole::Covered)),
+                    "{name}: the balanced base comes last but for the unflipped and covered ones"
                 );
                 let b = &f[best_of(i)];
                 assert_eq!(
@@ -801,7 +831,11 @@ fn check_second_opinions(
                 );
             }
             FinishedRole::Unflipped => {
-                assert_eq!(i, f.len() - 1, "{name}: the unflipped base comes last");
+                assert!(
+                    i == f.len() - 1
+                        || (i == f.len() - 2 && f[i + 1].role == FinishedRole::Covered),
+                    "{name}: the unflipped base comes last but for the covered one"
+                );
                 let b = &f[best_of(i)];
                 assert!(
                     b.flips > 0,
@@ -811,6 +845,21 @@ fn check_second_opinions(
                     (f[i].strategy, f[i].base_faces, f[i].pinned, f[i].flips),
                     (b.strategy, b.base_faces, b.pinned, 0),
                     "{name}: the unflipped base is not the best one before it, as built"
+                );
+            }
+            FinishedRole::Covered => {
+                assert_eq!(i, f.len() - 1, "{name}: the covered base comes last");
+                let b = &f[best_of(i)];
+                assert!(
+                    b.goals
+                        .distances
+                        .is_some_and(|d| d.hausdorff > shrinkwrap::remesh::HAUSDORFF_GOAL),
+                    "{name}: covered, but the best before it met the Hausdorff goal"
+                );
+                assert_eq!(
+                    (f[i].strategy, f[i].base_faces, f[i].pinned, f[i].flips),
+                    (b.strategy, b.base_faces, b.pinned, b.flips),
+                    "{name}: the covered base is not the best one before it"
                 );
             }
             FinishedRole::Chosen => panic!("{name}: the chosen base twice"),
@@ -866,6 +915,7 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
     };
     let mut kept_roles = Vec::new();
     let mut unflipped = 0;
+    let mut finished_roles = Vec::new();
     for (name, mesh) in [
         ("ellipsoid", shapes::ellipsoid(DVec3::new(1.0, 0.5, 0.1), 3)),
         ("twisted ellipsoid", twisted(3.0)),
@@ -897,6 +947,7 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
                 .collect::<Vec<_>>()
         );
         kept_roles.push(kept.role);
+        finished_roles.extend(f.iter().map(|x| x.role));
         // The base finished without its flips is the one its way builds alone.
         for u in f.iter().filter(|x| x.role == FinishedRole::Unflipped) {
             let mut opts = Options::default();
@@ -929,13 +980,32 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
             assert_same_levels(&r, &chosen);
             continue;
         }
+        // The covered base is finished as the best before it was, balanced or not.
+        let made_as = if kept.role == FinishedRole::Covered {
+            let before = &f[..f.len() - 1];
+            let best = (1..before.len()).fold(0, |b, j| {
+                if before[j].goals.better_than(&before[b].goals) {
+                    j
+                } else {
+                    b
+                }
+            });
+            before[best].role
+        } else {
+            kept.role
+        };
         assert_eq!(
             r.summary.patch_balance,
-            if kept.role == FinishedRole::Balanced {
+            if made_as == FinishedRole::Balanced {
                 PATCH_BALANCE
             } else {
                 0.0
             },
+            "{name}"
+        );
+        assert_eq!(
+            r.summary.cover_edges,
+            kept.role == FinishedRole::Covered,
             "{name}"
         );
         if kept.flips == 0 {
@@ -953,12 +1023,15 @@ fn a_result_missing_a_fidelity_goal_is_weighed_against_other_bases() {
             r.summary.notes
         );
     }
-    use FinishedRole::{Balanced, Chosen, LargerSampled, RunnerUp};
+    use FinishedRole::{Balanced, Chosen, Covered, LargerSampled, RunnerUp, Unflipped};
     assert_eq!(
         kept_roles,
-        [LargerSampled, RunnerUp, Balanced, LargerSampled, Chosen],
-        "each way is exercised"
+        [LargerSampled, Covered, Covered, LargerSampled, Chosen],
+        "the ways kept"
     );
+    for role in [RunnerUp, LargerSampled, Balanced, Unflipped, Covered] {
+        assert!(finished_roles.contains(&role), "{role:?} is never finished");
+    }
     assert!(unflipped > 0, "no base was finished without its flips");
     // With one way of building the base there is no runner-up and no larger sampled base,
     // only the same base balanced.
@@ -985,6 +1058,7 @@ fn run_alone(
     opts.wrap.pin_base = pinned;
     opts.wrap.repair_every_level = like.summary.repair_every_level;
     opts.wrap.patch_balance = like.summary.patch_balance;
+    opts.wrap.cover_edges = like.summary.cover_edges;
     opts.base.strategy = strategy;
     if strategy == BaseStrategy::Sample {
         opts.base.target_faces = Some(faces);

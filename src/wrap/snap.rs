@@ -16,12 +16,18 @@
 //! under 5°, and a smallest angle of at least [`SNAP_MIN_DEG`] or no smaller than it was.
 //! Otherwise the part is put back as it was, and the next round (of `SNAP_ROUNDS`) tries the
 //! vertices of M still uncovered without the vertices of S whose snap was put back.
+//!
+//! With `WrapOptions::cover_edges`, a vertex of M that no corner can reach all the way gets
+//! the corner moved part of the way (3/4, 1/2 or 1/4 of it on the sphere, evaluated on M)
+//! where that passes the same checks: on penguin's control cage no corner of the face owning
+//! a cone vertex could move onto it without turning a face over on the sphere, and that
+//! vertex stayed 1.17% of the diagonal from S5 (0.99% with the partial move).
 
 use super::{
-    Level, MoveRules, Reassigned, Surfaces, by_face, coverage_move, local_folds, locate,
-    move_keeps_fan, optimize_sphere, owner_errors, pos, reach, v3,
+    Level, MoveRules, Reassigned, Surfaces, Vec4, by_face, coverage_move, local_folds,
+    locate_cover, move_keeps_fan, optimize_sphere, owner_errors, pos, reach, v3, v4,
 };
-use crate::kernels::{Kernels, NO_FACE, SurfacePoint};
+use crate::kernels::{Kernels, NO_FACE, SurfacePoint, sphere_eval::hinted};
 use glam::Vec3;
 
 /// The smallest angle (degrees) a snapped part may be left with, unless it was already lower.
@@ -118,9 +124,11 @@ fn round(
     first_face: &[u32],
     refused: &mut [bool],
 ) -> (usize, bool) {
-    let mut owner = locate(kernels, surfaces, level);
+    let mut owner = locate_cover(kernels, surfaces, level);
     let mut err = owner_errors(surfaces, level, &owner);
-    let mut order: Vec<usize> = (0..err.len()).filter(|&m| err[m] > tau).collect();
+    // Only M's own vertices are snapped onto (the rest of the coverage set lies along
+    // M's edges).
+    let mut order: Vec<usize> = (0..first_face.len()).filter(|&m| err[m] > tau).collect();
     order.sort_by(|&a, &b| err[b].total_cmp(&err[a]).then(a.cmp(&b)));
     let n = level.points.len();
     let before = (level.points.clone(), level.pre.clone());
@@ -133,37 +141,66 @@ fn round(
             continue;
         }
         let to = at_vertex(surfaces, first_face[m], m);
-        let mut best: Option<(f32, usize, Reassigned)> = None;
         let to_pre = surfaces.pre_image(&to);
-        let target = (&to, v3(to_pre));
-        for &v in &level.faces[f as usize] {
-            let v = v as usize;
+        // Whether corner v may move to `at` (within reach, its fan positive on the sphere),
+        // and the smallest angle of its fan there.
+        let fits = |v: usize, at: &SurfacePoint, at_pre: Vec3| {
             let here = pos(&level.points[v]);
-            if snapped[v]
-                || level.held[v]
-                || refused[v]
-                || (pos(&to) - here).length() > reach(here, level.topo.neighbours(v), &level.points)
-                || !move_keeps_fan::<false>(
+            let ok = (pos(at) - here).length()
+                <= reach(here, level.topo.neighbours(v), &level.points)
+                && move_keeps_fan::<false>(
                     surfaces,
                     level,
                     v,
-                    target,
+                    (at, at_pre),
                     &level.points,
                     &level.pre,
                     &[],
-                )
-            {
+                );
+            ok.then(|| fan_angles(level, &level.points, v, pos(at)).0)
+        };
+        let free = |v: usize| !(snapped[v] || level.held[v] || refused[v]);
+        let corners = level.faces[f as usize].map(|v| v as usize);
+        let mut best: Option<(f32, usize, Reassigned, SurfacePoint, Vec4)> = None;
+        for v in corners.into_iter().filter(|&v| free(v)) {
+            let Some(angle) = fits(v, &to, v3(to_pre)) else {
                 continue;
-            }
-            let (angle, _) = fan_angles(level, &level.points, v, pos(&to));
+            };
             if best.as_ref().is_some_and(|b| b.0 >= angle) {
                 continue;
             }
+            let target = (&to, v3(to_pre));
             if let Some(r) = coverage_move(surfaces, level, v, target, &owned, &err, tau) {
-                best = Some((angle, v, r));
+                best = Some((angle, v, r, to, to_pre));
             }
         }
-        let Some((_, v, reassigned)) = best else {
+        if best.is_none() && level.cover > surfaces.surface.len() {
+            // No corner can move all the way: the farthest part of the way that fits.
+            for v in corners.into_iter().filter(|&v| free(v)) {
+                for lambda in [0.75f32, 0.5, 0.25] {
+                    let p = (v3(level.pre[v]) * (1.0 - lambda) + v3(to_pre) * lambda).normalize();
+                    let hit = kernels.sphere_eval(
+                        &[hinted(p, level.points[v].face)],
+                        &surfaces.sphere_bvh,
+                        &surfaces.surface,
+                    )[0];
+                    if hit.hit != 1 {
+                        continue;
+                    }
+                    let Some(angle) = fits(v, &hit, p) else {
+                        continue;
+                    };
+                    if best.as_ref().is_none_or(|b| b.0 < angle)
+                        && let Some(r) =
+                            coverage_move(surfaces, level, v, (&hit, p), &owned, &err, tau)
+                    {
+                        best = Some((angle, v, r, hit, v4(p)));
+                    }
+                    break;
+                }
+            }
+        }
+        let Some((_, v, reassigned, to, to_pre)) = best else {
             continue;
         };
         level.points[v] = to;
