@@ -246,8 +246,9 @@ pub struct Surfaces {
     pub diagonal: f32,
     /// The points of M the coverage bound keeps near S ([`WrapOptions::fidelity`]): M's
     /// vertices, then points along M's edges that are longer than the finest level's edges
-    /// ([`Surfaces::cover_edges`]); positions on M and their sphere pre-images.
+    /// ([`Surfaces::cover_edges`]), as positions on M.
     pub cover: Vec<Vec4>,
+    /// The sphere pre-images of [`Surfaces::cover`], in the same order.
     pub cover_sphere: Vec<Vec4>,
 }
 
