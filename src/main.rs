@@ -216,9 +216,10 @@ struct Common {
     /// Write the chosen base's result even when it misses a fidelity goal (Hausdorff distance
     /// over 1% of the diagonal, RMS over 0.1%, or patch-area CV over 0.35). By default the
     /// base choice's runner-up is then finished as well, and while a goal is still missed a
-    /// sampled base of 128 faces, the best so far balanced and the best so far without its
-    /// intrinsic flips (where it has some); the result meeting the most goals is written (the
-    /// report's `second_opinions`).
+    /// sampled base of 128 faces, the best so far balanced, the best so far without its
+    /// intrinsic flips (where it has some) and, while the Hausdorff goal is missed, the best
+    /// so far with the input's long edges covered; the result meeting the most goals is
+    /// written (the report's `second_opinions`).
     #[arg(long)]
     no_second_opinion: bool,
     /// Memory the run may use, in GiB [default: what the system has available]. A run whose

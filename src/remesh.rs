@@ -94,8 +94,8 @@ pub struct Summary {
     /// When the chosen base's result missed a fidelity goal on the finest level: that result
     /// and the others finished after it (the base choice's runner-up, then a sampled base of
     /// [`LARGER_SAMPLED_FACES`] faces, then the best of these with patch balancing
-    /// ([`PATCH_BALANCE`]), then the best so far without its intrinsic flips, each while a
-    /// goal was still missed), `kept` marking
+    /// ([`PATCH_BALANCE`]), then the best so far without its intrinsic flips, then the best
+    /// so far with M's long edges covered, each while a goal was still missed), `kept` marking
     /// the one written. Empty when the chosen base met every fidelity goal, or when there was
     /// no other base to finish.
     pub second_opinions: Vec<FinishedBase>,
@@ -408,12 +408,6 @@ pub fn remesh(
     let t = Instant::now();
     progress("base mesh", 0, 1);
     let mut surfaces = Surfaces::new(&work, &map.points);
-    // Points along M's edges longer than the finest level's edges would be, on the largest
-    // default base, for the second opinion that keeps them covered too.
-    if !opts.skip_second_opinions {
-        let finest = (LARGER_SAMPLED_FACES as f64) * 4f64.powi(opts.wrap.levels as i32);
-        surfaces.cover_edges((4.0 * work.area() / (3f64.sqrt() * finest)).sqrt() as f32);
-    }
     let candidates = base_candidates(&work, &map.points, &opts.base, &|pts| {
         surfaces.evaluate(kernels, pts)
     });
@@ -475,7 +469,8 @@ pub fn remesh(
 
     // A result that misses a fidelity goal gets second opinions: the base choice's runner-up,
     // then a larger sampled base, then the best of these balanced, then the best so far as
-    // built (without the choice's intrinsic flips), each finished while a goal is still
+    // built (without the choice's intrinsic flips), then the best so far with M's long edges
+    // covered (while the Hausdorff goal is missed), each finished while a goal is still
     // missed; the result meeting the most goals is kept.
     let mut second_opinions = Vec::new();
     if !opts.skip_second_opinions
@@ -507,26 +502,24 @@ pub fn remesh(
             if goals.fidelity_met() == FinestGoals::FIDELITY {
                 break;
             }
+            // The best base so far, to be finished again another way.
+            let best_so_far = |as_built| OtherBase {
+                base: base.clone(),
+                strategy: base_strategy,
+                pinned: base_pinned,
+                flips: base_flips,
+                as_built,
+            };
             let other = match role {
                 FinishedRole::RunnerUp => runner_up.take(),
-                FinishedRole::Balanced => Some(OtherBase {
-                    base: base.clone(),
-                    strategy: base_strategy,
-                    pinned: base_pinned,
-                    flips: base_flips,
-                    as_built: base_as_built.clone(),
-                }),
-                FinishedRole::Covered
-                    if goals.hausdorff() > HAUSDORFF_GOAL
-                        && surfaces.cover.len() > surfaces.surface.len() =>
-                {
-                    Some(OtherBase {
-                        base: base.clone(),
-                        strategy: base_strategy,
-                        pinned: base_pinned,
-                        flips: base_flips,
-                        as_built: None,
-                    })
+                FinishedRole::Balanced => Some(best_so_far(base_as_built.clone())),
+                FinishedRole::Covered if goals.hausdorff() > HAUSDORFF_GOAL => {
+                    // Points along M's edges longer than the finest level's edges would be
+                    // on the largest default base; none where M is finer than that.
+                    let finest = (LARGER_SAMPLED_FACES as f64) * 4f64.powi(opts.wrap.levels as i32);
+                    surfaces
+                        .cover_edges((4.0 * work.area() / (3f64.sqrt() * finest)).sqrt() as f32);
+                    (surfaces.cover.len() > surfaces.surface.len()).then(|| best_so_far(None))
                 }
                 FinishedRole::Covered => None,
                 FinishedRole::Unflipped => base_as_built.take().map(|b| OtherBase {

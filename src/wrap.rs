@@ -378,9 +378,9 @@ struct Level {
     /// Vertices that do not move: those of S0 under `WrapOptions::pin_base`, and those
     /// snapped onto M's corners and tips ([`snap`], on the finest level) in an earlier round.
     held: Vec<bool>,
-    /// How many points of [`Surfaces::cover`] the coverage bound keeps: M's vertices, or all
+    /// The coverage bound keeps all of [`Surfaces::cover`], not only M's vertices
     /// (`WrapOptions::cover_edges`).
-    cover: usize,
+    cover_edges: bool,
 }
 
 impl Level {
@@ -401,7 +401,7 @@ impl Level {
         }
         Self {
             held: vec![false; points.len()],
-            cover: 0,
+            cover_edges: false,
             fan_face,
             faces,
             topo,
@@ -452,15 +452,6 @@ impl WrapOptions {
     /// coverage bound that the snap keeps (`fidelity`) is on.
     pub fn snaps(&self) -> bool {
         self.snap && self.fidelity > 0.0
-    }
-
-    /// How many points of [`Surfaces::cover`] the coverage bound keeps (see `cover_edges`).
-    fn cover(&self, surfaces: &Surfaces) -> usize {
-        if self.cover_edges {
-            surfaces.cover.len()
-        } else {
-            surfaces.surface.len()
-        }
     }
 }
 
@@ -545,7 +536,7 @@ impl<'a> Wrapping<'a> {
             });
         }
         let mut level = Level::new(base.faces.clone(), points, pre);
-        level.cover = opts.cover(surfaces);
+        level.cover_edges = opts.cover_edges;
         shape_sweeps(kernels, surfaces, &mut level, &opts);
         let base_vertices = level.points.len();
         let param = BaseParam::base(level.points.len(), &level.faces);
@@ -627,7 +618,7 @@ impl<'a> Wrapping<'a> {
         let coarse_held = level.held;
         let mut level = Level::new(split.faces, points, pre);
         level.held[..coarse_held.len()].copy_from_slice(&coarse_held);
-        level.cover = opts.cover(surfaces);
+        level.cover_edges = opts.cover_edges;
         if opts.pin_base {
             level.held[..self.base_vertices].fill(true);
         }
@@ -1201,9 +1192,11 @@ fn locate(kernels: &dyn Kernels, surfaces: &Surfaces, level: &Level) -> Vec<u32>
 
 /// The face of S owning each point of the coverage set ([`Surfaces::cover`]).
 fn locate_cover(kernels: &dyn Kernels, surfaces: &Surfaces, level: &Level) -> Vec<u32> {
-    let count = level
-        .cover
-        .clamp(surfaces.surface.len(), surfaces.cover_sphere.len());
+    let count = if level.cover_edges {
+        surfaces.cover_sphere.len()
+    } else {
+        surfaces.surface.len()
+    };
     locate_points(kernels, &surfaces.cover_sphere[..count], level)
 }
 

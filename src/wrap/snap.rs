@@ -174,7 +174,7 @@ fn round(
                 best = Some((angle, v, r, to, to_pre));
             }
         }
-        if best.is_none() && level.cover > surfaces.surface.len() {
+        if best.is_none() && level.cover_edges {
             // No corner can move all the way: the farthest part of the way that fits.
             for v in corners.into_iter().filter(|&v| free(v)) {
                 for lambda in [0.75f32, 0.5, 0.25] {
